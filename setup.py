@@ -14,6 +14,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
     package_data={PACKAGE: ["py.typed"]},
     install_requires=["setuptools"],
@@ -26,8 +27,10 @@ setup(
     entry_points={
         "console_scripts": [
             "gear-whine = gear_whine_ros.cli:main",
-            "pid_node = gear_whine_ros.ros.pid_node:main",
-            "fxlms_node = gear_whine_ros.ros.fxlms_node:main",
+            "plant_node = gear_whine_ros.plant_node:main",
+            "pid_node = gear_whine_ros.pid_node:main",
+            "fxlms_node = gear_whine_ros.fxlms_node:main",
+            "recorder_node = gear_whine_ros.recorder_node:main",
         ],
     },
 )

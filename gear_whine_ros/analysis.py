@@ -82,9 +82,15 @@ def load(path: str | Path, teeth_gear: int = 70) -> BagData:
     if not mesh:
         raise InputFileError(f"bag {path}: /rig/mesh has no labelled columns")
     rate = 1.0 / float(np.median(np.diff(time)))
+    steady = data["/drive/steady_torque"].get("wrench.torque.z", np.zeros(0))
+    # A graph without an FxLMS node records no ripple message: the ripple was zero.
+    ripple = data["/drive/torque_ripple"].get("wrench.torque.z", np.zeros(n))
+    for topic, values in (("/drive/steady_torque", steady), ("/drive/torque_ripple", ripple)):
+        if len(values) != n:
+            raise InputFileError(f"bag {path}: {topic} has {len(values)} messages, "
+                                 f"the encoder {n}")
     return BagData(time, encoder["position"][:, 1], encoder["velocity"][:, 1], signals, mesh,
-                   data["/drive/steady_torque"]["wrench.torque.z"],
-                   data["/drive/torque_ripple"]["wrench.torque.z"], teeth_gear, rate)
+                   steady, ripple, teeth_gear, rate)
 
 
 def steady_window(d: BagData, start: float | None = None,

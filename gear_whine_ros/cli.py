@@ -19,7 +19,6 @@ from gear_whine_ros import __version__
 from gear_whine_ros.errors import GearWhineError
 
 EXIT_USAGE = 2
-NODES = ("plant_node", "pid_node")
 # Mirrors control.fxlms.ERROR_SIGNALS (kept literal so --help needs no numba import).
 ERROR_SIGNAL_CHOICES = ("gear_angular_acceleration", "gear_angular_velocity",
                         "gear_bearing_loa", "pinion_angular_acceleration")
@@ -101,6 +100,25 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", metavar="DIR", required=True, help="new or empty directory")
     rep.add_argument("--config", metavar="FILE")
 
+    rig = sub.add_parser("rig", help="the ROS 2 node graph as processes, recorded, analysed",
+                         description="Start plant_node, pid_node, fxlms_node (with a "
+                                     "controller) and recorder_node as separate processes "
+                                     "(as ros2 launch would), record the bag to DIR/bag, stop "
+                                     "everything cleanly and analyse the bag.")
+    rig.add_argument("--controller", choices=("none", "A", "B", "C"), required=True)
+    rig.add_argument("--duration", type=_positive_float, required=True, metavar="S",
+                     help="simulated time [s]")
+    rig.add_argument("--out", metavar="DIR", required=True, help="run directory (must not exist)")
+    rig.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    rig.add_argument("--rate", type=_positive_float, metavar="HZ",
+                     help="sensor and control rate [Hz] (default: config/rig.yaml's)")
+    rig.add_argument("--params", metavar="FILE",
+                     help="a ROS 2 parameter file applied after the shipped ones")
+    rig.add_argument("--domain-id", type=int, metavar="N",
+                     help="ROS_DOMAIN_ID of the graph, 0-232 (default: the environment's, "
+                          "else 0)")
+    rig.add_argument("--quiet", action="store_true", help="no live node output")
+
     ident = sub.add_parser("identify", help="identify secondary-path tables (chirp, H1)",
                            description="Identify S(f) from the torque-ripple command to "
                                        "error signals with the PID holding speed.")
@@ -143,36 +161,35 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     print(f"gear-whine: warning: {message}", file=sys.stderr)
 
 
-def _dispatch(args: argparse.Namespace) -> int:
-    if args.command == "simulate":
-        return _simulate(args)
-    if args.command == "params":
-        from gear_whine_ros.physics.parameters import parameter_table
+def _params(args: argparse.Namespace) -> int:
+    from gear_whine_ros.physics.parameters import parameter_table
 
-        print(parameter_table())
-        return 0
-    if args.command == "stiffness":
-        return _stiffness(args)
-    if args.command == "identify":
-        return _identify(args)
-    if args.command == "analyze":
-        return _analyze(args)
-    if args.command == "reproduce":
-        return _reproduce(args)
-    raise AssertionError(args.command)  # argparse only lets known commands through
+    print(parameter_table())
+    return 0
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    commands = {"simulate": _simulate, "params": _params, "stiffness": _stiffness,
+                "identify": _identify, "analyze": _analyze, "reproduce": _reproduce,
+                "rig": _rig}
+    return commands[args.command](args)  # argparse only lets known commands through
 
 
 def _load(config: str | None, overrides: dict[str, float]):
-    from gear_whine_ros.config import ROS_PARAMETERS, load_parameter_file
+    """Rig parameters and PID gains from a node-graph parameter file (config/rig.yaml)."""
+    from pathlib import Path
+
     from gear_whine_ros.control.pid import PidGains
+    from gear_whine_ros.graph import load_graph_parameters
     from gear_whine_ros.physics.parameters import RigParameters
 
-    known = {"plant_node": {f.name for f in dataclasses.fields(RigParameters)},
-             "pid_node": {f.name for f in dataclasses.fields(PidGains)}}
-    sections = load_parameter_file(config, NODES, known) if config else {n: {} for n in NODES}
+    sections = (load_graph_parameters((Path(config),)) if config
+                else {"plant_node": {}, "pid_node": {}})
     origin = config or "command line"
-    plant = {k: v for k, v in sections["plant_node"].items() if k not in ROS_PARAMETERS}
-    pid = {k: v for k, v in sections["pid_node"].items() if k not in ROS_PARAMETERS}
+    rig_names = {f.name for f in dataclasses.fields(RigParameters)}
+    plant = {k: v for k, v in sections["plant_node"].items() if k in rig_names}
+    gain_names = {f.name for f in dataclasses.fields(PidGains)}
+    pid = {k: v for k, v in sections["pid_node"].items() if k in gain_names}
     params = RigParameters.from_mapping({**plant, **overrides}, origin=origin)
     return params, PidGains.from_mapping(pid, origin=origin)
 
@@ -244,6 +261,31 @@ def _control(args: argparse.Namespace, params):
         raise GearWhineError(f"--control-start {args.control_start!r} must be in [0, "
                              f"{args.duration:g}) s (the run's duration)")
     return Control(FxlmsConfig(**options), path, start_time=args.control_start)
+
+
+def _rig(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from gear_whine_ros.rig_launcher import run_rig
+    from gear_whine_ros.rig_report import findings, format_findings
+
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        raise GearWhineError(f"--domain-id {args.domain_id}: must be 0-232 (Fast DDS)")
+    run = run_rig(args.controller, args.duration, Path(args.out), args.mode, args.rate,
+                  Path(args.params) if args.params else None, args.domain_id,
+                  echo=not args.quiet)
+    failed = {name: code for name, code in run.exit_codes.items() if code not in (0, None)}
+    if run.exit_codes.get("plant_node") != 0 or not run.bag.is_dir():
+        print(f"rig: the plant stopped with exit code {run.exit_codes.get('plant_node')}; "
+              f"logs in {run.out / 'logs'}", file=sys.stderr)
+        return 1
+    result = findings(run)
+    print(format_findings(run, result))
+    if result.missing or failed:
+        if failed:
+            print(f"rig: exit codes {failed}; logs in {run.out / 'logs'}", file=sys.stderr)
+        return 1
+    return 0
 
 
 def _reproduce(args: argparse.Namespace) -> int:

@@ -43,7 +43,7 @@ def run_loop(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_l: float,
         taken += kn.sample_period(y, daq, steps, h, command, m_l, p, kx, kc, kz, work, rows[k])
         row = rows[k]
         steady[k] = pid_update(pid_c, pid_s, row[kn.O_VEL])
-        if first_tick + k >= enable_at:
+        if first_tick + k + 1 >= enable_at:  # tick index from 1, as its stamp k T
             fx_s[S_ENABLED] = 1.0
         y_k = fxlms_update(fx_c, fx_h, tf, tre, tim, fx_w, fx_s, row[kn.O_POS + 1],
                            row[kn.O_VEL + 1], row[error_col]) + extra[k]

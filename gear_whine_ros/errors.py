@@ -6,6 +6,8 @@ from pathlib import Path
 class GearWhineError(Exception):
     """Base of every error that is the user's input, not a bug."""
 
+    exit_code = 2  # a command's exit status for it (usage, bad input)
+
 
 class ParameterError(GearWhineError, ValueError):
     """A parameter is unknown, of the wrong type or outside its allowed range."""
@@ -27,3 +29,9 @@ def read_text_file(path: Path, what: str) -> str:
 
 class SimulationError(GearWhineError, RuntimeError):
     """The integration left the range of valid numbers (e.g. the step is too large)."""
+
+
+class GraphError(GearWhineError, RuntimeError):
+    """The node graph cannot go on: a peer never appeared or fell silent."""
+
+    exit_code = 1

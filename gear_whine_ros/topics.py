@@ -284,3 +284,26 @@ def mesh_fields_markdown_table() -> str:
         for i, f in enumerate(MESH_FIELDS)
     ]
     return _table(("column", "field", "unit", "meaning"), rows)
+
+
+# Topics of the running graph that are not part of a recording's data: how the run
+# went (realtime timing) and how far the recorder got (lock-step back-pressure).
+RIG_TIMING = TopicSpec(
+    "/rig/timing",
+    "std_msgs/msg/Float64MultiArray",
+    None,
+    "realtime mode: timing statistics so far, labelled like /rig/mesh (ticks, "
+    "deadline_misses, jitter and command-age percentiles, sensor-to-command latency)",
+    qos=WEIGHTS_QOS,
+    per_tick=False,
+)
+RECORDER_PROGRESS = TopicSpec(
+    "/recorder/progress",
+    "std_msgs/msg/Int64",
+    None,
+    "data = the latest tick [ns of simulation time] the recorder holds on every plant "
+    "and PID topic (-1 before the first); the plant waits on it in lock-step",
+    qos=TopicQos(reliability="reliable", history="keep_last", depth=10),
+    per_tick=False,
+)
+GRAPH_TOPICS: tuple[TopicSpec, ...] = (RIG_TIMING, RECORDER_PROGRESS)

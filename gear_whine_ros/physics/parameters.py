@@ -203,6 +203,11 @@ class RigParameters:
 def _coerce(f: dataclasses.Field, value: Any, origin: str) -> Any:
     """Accept ints for floats (YAML writes 20 for 20.0); refuse everything else by name."""
     kind = type(f.default)
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ParameterError(f"{origin}: parameter '{f.name}' must be true or false, "
+                                 f"got {value!r}")
+        return value
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     if kind is int and isinstance(value, float) and value.is_integer():
@@ -222,7 +227,7 @@ def _check(f: dataclasses.Field, value: Any) -> None:
                 f"parameter '{f.name}' = {value!r} is not one of {', '.join(meta['choices'])}"
             )
         return
-    if isinstance(value, str):
+    if isinstance(value, (str, bool)):
         return
     low, high, low_open = meta["low"], meta["high"], meta["low_open"]
     ok = math.isfinite(value) and (value > low if low_open else value >= low) and value <= high

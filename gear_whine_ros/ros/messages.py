@@ -18,7 +18,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import AccelStamped, WrenchStamped
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray, Int64, MultiArrayDimension
 
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.topics import (
@@ -35,6 +35,14 @@ from gear_whine_ros.topics import (
     TORQUE_RIPPLE,
     layout_label,
 )
+
+_CLASSES = {f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}": cls
+            for cls in (AccelStamped, WrenchStamped, Imu, JointState, Float64MultiArray, Int64)}
+
+
+def message_class(msgtype: str) -> type:
+    """The rclpy message class of a rig topic's type (``package/msg/Name``)."""
+    return _CLASSES[msgtype]
 
 
 def stamp(time_ns: int) -> Time:

@@ -17,9 +17,9 @@ from std_msgs.msg import Float64MultiArray
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
 from gear_whine_ros.control.secondary_path import load_secondary_path
 from gear_whine_ros.errors import InputFileError, ParameterError
+from gear_whine_ros.fxlms_node import FxlmsNode
 from gear_whine_ros.resources import secondary_path_file
 from gear_whine_ros.ros import messages
-from gear_whine_ros.ros.fxlms_node import FxlmsNode
 from gear_whine_ros.ros.runtime import qos
 from gear_whine_ros.topics import (
     ENCODER,

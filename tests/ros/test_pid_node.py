@@ -20,8 +20,8 @@ from sensor_msgs.msg import JointState
 
 from gear_whine_ros.control.pid import PidGains, PidSpeedController
 from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.pid_node import PidNode
 from gear_whine_ros.ros import messages
-from gear_whine_ros.ros.pid_node import PidNode
 from gear_whine_ros.ros.runtime import qos
 from gear_whine_ros.topics import ENCODER, JOINT_NAMES, STEADY_TORQUE
 from tests.ros.ros_domain import ros_domain
@@ -89,7 +89,7 @@ def test_bad_parameter_on_the_command_line_is_one_line_and_exit_2() -> None:
     env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID),
            "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
     result = subprocess.run(
-        [sys.executable, "-m", "gear_whine_ros.ros.pid_node", "--ros-args", "-p", "kp:=-1.0"],
+        [sys.executable, "-m", "gear_whine_ros.pid_node", "--ros-args", "-p", "kp:=-1.0"],
         capture_output=True, text=True, timeout=60, env=env, check=False)
     assert result.returncode == 2, result.stderr
     assert "Traceback" not in result.stderr
@@ -101,7 +101,7 @@ def test_bad_parameter_on_the_command_line_is_one_line_and_exit_2() -> None:
 def test_node_process_stops_on_a_signal_within_a_second(sig: int) -> None:
     env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID),
            "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
-    proc = subprocess.Popen([sys.executable, "-m", "gear_whine_ros.ros.pid_node"], env=env,
+    proc = subprocess.Popen([sys.executable, "-m", "gear_whine_ros.pid_node"], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         time.sleep(3.0)  # started and spinning

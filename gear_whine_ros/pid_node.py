@@ -6,7 +6,8 @@ so the plant can match commands to ticks in lock-step and measure their age in r
 time. Parameters: the rig's (operating point, for the set point and the feed-forward
 start) and the PID gains, from the parameter file (`/**` and `pid_node` sections).
 A malformed encoder message (wrong joints, a NaN speed) holds the last output and is
-reported once.
+reported once; one whose stamp cannot be read is not answered (there is no tick to
+answer), which the plant reports as silence.
 """
 
 from __future__ import annotations
@@ -21,10 +22,10 @@ from sensor_msgs.msg import JointState
 from gear_whine_ros.control.pid import PidGains, PidSpeedController
 from gear_whine_ros.physics.geometry import gear_geometry
 from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.parameters import declare
 from gear_whine_ros.ros.runtime import qos, run_node
-from gear_whine_ros.topics import ENCODER, JOINT_NAMES, STEADY_TORQUE
+from gear_whine_ros.ros.wire import MessageReader, TickWire
+from gear_whine_ros.topics import ENCODER, STEADY_TORQUE
 
 
 class PidNode(Node):
@@ -37,26 +38,38 @@ class PidNode(Node):
         g = gear_geometry(rig)
         target = 2.0 * math.pi * rig.mesh_frequency / rig.teeth_gear
         self.pid = PidSpeedController(gains, target, rig.sensor_period)
+        # Compile (or load) the update now, before the node appears on the graph: a
+        # first tick that waits seconds for numba would look like a silent node.
+        PidSpeedController(gains, target, rig.sensor_period).update(target)
         if rig.start == "feedforward":
             self.pid.preset(rig.load_torque * g.base_radius_gear / g.base_radius_pinion, target)
         self.publisher = self.create_publisher(WrenchStamped, STEADY_TORQUE.name,
                                                qos(STEADY_TORQUE))
-        self.create_subscription(JointState, ENCODER.name, self.on_encoder, qos(ENCODER))
+        self.wire = TickWire()
+        self.reader = MessageReader(ENCODER, ("velocity",))
+        # Serialized in, serialized out: a tick costs microseconds, not a deserialisation.
+        self.create_subscription(JointState, ENCODER.name, self.on_encoder, qos(ENCODER),
+                                 raw=True)
         self.bad_messages = 0
 
-    def on_encoder(self, msg: JointState) -> None:
-        speed = math.nan
-        if list(msg.name) == list(JOINT_NAMES) and len(msg.velocity) == len(JOINT_NAMES):
-            speed = msg.velocity[0]  # the drive shaft's speed (paper Fig. 5)
+    def on_encoder(self, data: bytes) -> None:
+        read = self.reader.read(data)
+        if read is None:
+            self._report_bad()
+            return  # without a readable stamp there is no tick to answer
+        stamp, velocity = read
+        speed = velocity[0]  # the drive shaft's speed (paper Fig. 5)
         if not math.isfinite(speed):
-            self.bad_messages += 1
-            if self.bad_messages == 1:
-                self.get_logger().warning(
-                    f"{ENCODER.name}: malformed or non-finite message, holding T_s = "
-                    f"{self.pid.output:.4g} N m (reported once)")
+            self._report_bad()
         torque = self.pid.update(speed)  # a non-finite speed holds the output
-        stamp = messages.stamp_ns(msg.header.stamp)
-        self.publisher.publish(messages.torque(stamp, torque, STEADY_TORQUE.name))
+        self.publisher.publish(self.wire.torque(STEADY_TORQUE.name, stamp, torque))
+
+    def _report_bad(self) -> None:
+        self.bad_messages += 1
+        if self.bad_messages == 1:
+            self.get_logger().warning(
+                f"{ENCODER.name}: malformed or non-finite message, holding T_s = "
+                f"{self.pid.output:.4g} N m (reported once)")
 
 
 def main(args: list[str] | None = None) -> int:

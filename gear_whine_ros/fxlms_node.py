@@ -5,7 +5,8 @@ stamp, runs one FxLMS update and sends the ripple for that tick through its torq
 sink (the ROS topic /drive/torque_ripple by default: the seam where a real inverter
 driver replaces the emulated motor without touching the algorithm). Before
 `control_start` [s of the stamps' time] the controller answers zero (baseline).
-/fxlms/weights is published every `weights_every` ticks.
+/fxlms/weights is published after every tick whose index (stamp / period) is a
+multiple of `weights_every`: the ticks the offline runner records weights at.
 """
 
 from __future__ import annotations
@@ -15,9 +16,9 @@ import sys
 from dataclasses import dataclass
 from typing import Protocol
 
-from geometry_msgs.msg import AccelStamped, WrenchStamped
+from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
-from sensor_msgs.msg import Imu, JointState
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
@@ -26,14 +27,15 @@ from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file
 from gear_whine_ros.ros import messages
+from gear_whine_ros.ros.messages import message_class
 from gear_whine_ros.ros.parameters import declare, declare_value
 from gear_whine_ros.ros.runtime import qos, run_node
+from gear_whine_ros.ros.wire import MessageReader, TickWire
 from gear_whine_ros.topics import (
     ENCODER,
     FXLMS_WEIGHTS,
     GEAR_ANGULAR_ACCEL,
     GEAR_BEARING_IMU,
-    JOINT_NAMES,
     PINION_ANGULAR_ACCEL,
     TORQUE_RIPPLE,
 )
@@ -56,14 +58,15 @@ class TopicSink:
     def __init__(self, node: Node) -> None:
         self.publisher = node.create_publisher(WrenchStamped, TORQUE_RIPPLE.name,
                                                qos(TORQUE_RIPPLE))
-        self.last_stamp = 0
+        self.wire = TickWire()
 
     def send(self, stamp_ns: int, torque: float) -> None:
-        self.last_stamp = stamp_ns
-        self.publisher.publish(messages.torque(stamp_ns, torque, TORQUE_RIPPLE.name))
+        self.publisher.publish(self.wire.torque(TORQUE_RIPPLE.name, stamp_ns, torque))
 
     def close(self) -> None:
-        self.publisher.publish(messages.torque(self.last_stamp, 0.0, TORQUE_RIPPLE.name))
+        # Nothing to send: the emulated motor (the plant) fades a silent ripple out
+        # itself, and an extra message would break the bag's one message per tick.
+        pass
 
 
 @dataclass
@@ -91,43 +94,54 @@ class FxlmsNode(Node):
         if not math.isfinite(self.control_start) or self.control_start < 0:
             raise ParameterError(f"parameter 'control_start' = {self.control_start!r} must "
                                  "be finite and >= 0 s")
+        self.period = rig.sensor_period
+        self.enable_tick = round(self.control_start / self.period)
         path = load_secondary_path(table or secondary_path_file(config.error_signal))
         self.controller = FxlmsController(config, path, rig.sensor_period, rig.teeth_gear,
                                           rig.mesh_frequency)
+        # Compile (or load) the update before the node appears on the graph (see pid_node).
+        FxlmsController(config, path, rig.sensor_period, rig.teeth_gear,
+                        rig.mesh_frequency).update(0.0, 0.0, 0.0)
         self.sink = sink if sink is not None else TopicSink(self)
         self.weights_pub = self.create_publisher(Float64MultiArray, FXLMS_WEIGHTS.name,
                                                  qos(FXLMS_WEIGHTS))
         self.pending: dict[int, _Tick] = {}
         self.ticks = 0
         self.bad_messages = 0
-        self.create_subscription(JointState, ENCODER.name, self.on_encoder, qos(ENCODER))
+        # Serialized in (read in place, ros.wire): a tick costs microseconds.
+        self.encoder = MessageReader(ENCODER, ("position", "velocity"))
+        self.create_subscription(JointState, ENCODER.name, self.on_encoder, qos(ENCODER),
+                                 raw=True)
         signal = config.error_signal
-        if signal == "gear_bearing_loa":
-            self.create_subscription(Imu, GEAR_BEARING_IMU.name,
-                                     lambda m: self.on_error(m, m.linear_acceleration.y),
-                                     qos(GEAR_BEARING_IMU))
-        elif signal in ("gear_angular_acceleration", "pinion_angular_acceleration"):
-            spec = GEAR_ANGULAR_ACCEL if signal.startswith("gear") else PINION_ANGULAR_ACCEL
-            self.create_subscription(AccelStamped, spec.name,
-                                     lambda m: self.on_error(m, m.accel.angular.z), qos(spec))
         self.velocity_error = signal == "gear_angular_velocity"  # from the encoder itself
+        if not self.velocity_error:
+            spec, field = {
+                "gear_bearing_loa": (GEAR_BEARING_IMU, "linear_acceleration.y"),
+                "gear_angular_acceleration": (GEAR_ANGULAR_ACCEL, "accel.angular.z"),
+                "pinion_angular_acceleration": (PINION_ANGULAR_ACCEL, "accel.angular.z"),
+            }[signal]
+            self.error = MessageReader(spec, (field,))
+            self.create_subscription(message_class(spec.msgtype), spec.name, self.on_error,
+                                     qos(spec), raw=True)
 
-    def on_encoder(self, msg: JointState) -> None:
-        if list(msg.name) != list(JOINT_NAMES) or len(msg.position) != 4 or len(
-                msg.velocity) != 4:
-            values = (math.nan, math.nan)  # malformed: the controller holds
-            self._report_bad()
-        else:
-            values = (msg.position[1], msg.velocity[1])
-        stamp = messages.stamp_ns(msg.header.stamp)
+    def on_encoder(self, data: bytes) -> None:
+        read = self.encoder.read(data)
+        if read is None:
+            self._report_bad()  # no readable stamp: no tick to pair it with
+            return
+        stamp, values = read
         tick = self._tick(stamp)
-        tick.encoder = values
+        tick.encoder = (values[1], values[5])  # the gear's angle and speed
         if self.velocity_error:
-            tick.error = values[1]
+            tick.error = values[5]
         self._answer(stamp)
 
-    def on_error(self, msg: object, value: float) -> None:
-        stamp = messages.stamp_ns(msg.header.stamp)  # type: ignore[attr-defined]
+    def on_error(self, data: bytes) -> None:
+        read = self.error.read(data)
+        if read is None:
+            self._report_bad()
+            return
+        stamp, (value,) = read
         self._tick(stamp).error = value
         self._answer(stamp)
 
@@ -141,14 +155,15 @@ class FxlmsNode(Node):
         if tick is None or tick.encoder is None or tick.error is None:
             return
         del self.pending[stamp]
-        self.controller.enabled = stamp >= self.control_start * 1e9
+        index = round(stamp * 1e-9 / self.period)  # from 1, as the offline runner counts
+        self.controller.enabled = index >= self.enable_tick
         before = self.controller.invalid_samples
         y = self.controller.update(tick.encoder[0], tick.encoder[1], tick.error)
         if self.controller.invalid_samples > before:
             self._report_bad()
         self.sink.send(stamp, y)
         self.ticks += 1
-        if self.ticks % self.weights_every == 0:
+        if index % self.weights_every == 0:
             msg = messages.labelled_array(self.controller.weight_fields(),
                                           self.controller.weights)
             self.weights_pub.publish(msg)

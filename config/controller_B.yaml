@@ -1,0 +1,15 @@
+# Controller setup B of the paper: FxLMS with the error signal drive-shaft bearing LOA acceleration y_g''.
+# Use after rig.yaml: --params-file rig.yaml --params-file controller_B.yaml
+plant_node:
+  ros__parameters:
+    fxlms: true                # wait for the FxLMS's /drive/torque_ripple every tick
+fxlms_node:
+  ros__parameters:
+    error_signal: gear_bearing_loa
+    harmonics: [1, 2, 3]       # mesh orders cancelled
+    step_size: 20.0            # kappa [1/s]: per-order time constant 2 / kappa
+    leakage: 0.0               # lambda [1/s]
+    output_limit: 20.0         # [N m] |y| at most
+    control_start: 0.5         # [s] simulated: baseline before, control after
+    weights_every: 10          # /fxlms/weights after every 10th tick
+    secondary_path: ""         # empty: the shipped table config/secondary_path_gear_bearing_loa.csv

@@ -1,0 +1,106 @@
+"""Writing serialized messages as they arrive (the recorder node's bag).
+
+The recorder takes every message as CDR bytes (no deserialising: platform notes) and
+appends it here; records are buffered and handed to the MCAP storage in blocks, the
+way the offline runner's `RigBagWriter` does, so the per-message cost is one struct
+pack. The bag is the same format as the offline runner's: rosbag2 directory,
+zstd-chunked MCAP, `metadata.yaml`, the same connections and QoS profiles.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
+
+from gear_whine_ros import __version__
+from gear_whine_ros.bag.rig_bag import (
+    _MESSAGE_HEADER,
+    TYPESTORE,
+    _BulkWriter,
+    rosbags_qos,
+)
+from gear_whine_ros.errors import InputFileError
+from gear_whine_ros.topics import TopicSpec
+
+FLUSH_MESSAGES = 4096  # records buffered before they go to the MCAP chunk
+
+
+class RawBagWriter:
+    """A new rosbag2 directory for the given topics; `write` takes serialized messages.
+
+    Use as a context manager (or call `close`): the bag is finalised (index, summary,
+    metadata.yaml) also when the block ends with an exception.
+    """
+
+    def __init__(self, path: str | Path, topics: tuple[TopicSpec, ...]) -> None:
+        self.path = Path(path)
+        if self.path.exists():
+            raise InputFileError(f"bag path exists already, not overwriting: {self.path}")
+        if not self.path.parent.is_dir():
+            raise InputFileError(f"parent directory of bag path does not exist: {self.path}")
+        self._writer = _BulkWriter(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        self._writer.set_custom_data("gear_whine_ros.version", __version__)
+        try:
+            self._writer.open()
+        except Exception as exc:
+            raise InputFileError(f"cannot create bag {self.path}: {exc}") from None
+        self._ids: dict[str, int] = {}
+        for spec in topics:
+            conn = self._writer.add_connection(spec.name, spec.msgtype, typestore=TYPESTORE,
+                                               offered_qos_profiles=[rosbags_qos(spec.qos)])
+            self._ids[spec.name] = conn.id
+        self._sequence: dict[int, int] = dict.fromkeys(self._ids.values(), 0)
+        self._pending: list[bytes] = []
+        self._index: dict[int, tuple[list[int], list[int]]] = defaultdict(lambda: ([], []))
+        self._size = 0
+        self._closed = False
+        self.counts: dict[str, int] = dict.fromkeys(self._ids, 0)
+
+    def write(self, topic: str, log_time_ns: int, data: bytes) -> None:
+        """Append one serialized message of `topic` logged at `log_time_ns`."""
+        if self._closed:
+            raise ValueError(f"bag {self.path} is closed")
+        cid = self._ids[topic]
+        self._sequence[cid] += 1  # MCAP sequence: per channel from 1, so gaps would show
+        header = _MESSAGE_HEADER.pack(0x05, _MESSAGE_HEADER.size - 9 + len(data), cid,
+                                      self._sequence[cid] % 2**32, log_time_ns, log_time_ns)
+        times, offsets = self._index[cid]
+        times.append(log_time_ns)
+        offsets.append(self._size)
+        self._pending += (header, data)
+        self._size += len(header) + len(data)
+        self.counts[topic] += 1
+        if len(self._pending) >= 2 * FLUSH_MESSAGES:
+            self.flush()
+
+    def flush(self) -> None:
+        """Hand the buffered records to the MCAP storage (a chunk is written when full)."""
+        if not self._pending:
+            return
+        index = [(cid, np.asarray(t, dtype=np.uint64), np.asarray(o, dtype=np.uint64))
+                 for cid, (t, o) in self._index.items()]
+        self._writer.write_block(b"".join(self._pending), index)
+        self._pending, self._size = [], 0
+        self._index.clear()
+
+    def close(self) -> None:
+        """Finalise the bag; safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self.flush()
+        finally:
+            self._writer.close()
+
+    def __enter__(self) -> RawBagWriter:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()

@@ -1,0 +1,124 @@
+"""The rig's node graph: which nodes, in which order, with which parameter files.
+
+The one source of truth for `gear-whine rig` (separate processes) and for
+`launch/rig.launch.py` (ros2 launch): both take the node list and the parameter files
+from here. ROS-free: names, modules and paths only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from gear_whine_ros.config import ROS_PARAMETERS, load_parameter_file
+from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
+from gear_whine_ros.control.pid import PidGains
+from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.plant_options import PlantOptions
+from gear_whine_ros.resources import config_dir
+
+CONTROLLER_SETUPS = ("none", *CONTROLLERS)  # none, A, B, C
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the graph: its executable (= node name) and Python module."""
+
+    name: str
+    module: str
+    # The parameters it declares beyond use_sim_time (to check parameter files).
+    parameters: frozenset[str]
+
+
+def _names(*classes: type) -> frozenset[str]:
+    return frozenset(f.name for cls in classes for f in dataclasses.fields(cls))
+
+
+FXLMS_NODE_OPTIONS = frozenset({"secondary_path", "control_start", "weights_every"})
+RECORDER = NodeSpec("recorder_node", "gear_whine_ros.recorder_node", frozenset({"output"}))
+PID = NodeSpec("pid_node", "gear_whine_ros.pid_node", _names(RigParameters, PidGains))
+FXLMS = NodeSpec("fxlms_node", "gear_whine_ros.fxlms_node",
+                 _names(RigParameters, FxlmsConfig) | FXLMS_NODE_OPTIONS)
+PLANT = NodeSpec("plant_node", "gear_whine_ros.plant_node", _names(RigParameters, PlantOptions))
+ALL_NODES = (RECORDER, PID, FXLMS, PLANT)
+NODE_NAMES = tuple(n.name for n in ALL_NODES)
+
+
+def nodes(controller: str) -> tuple[NodeSpec, ...]:
+    """The nodes of a controller setup, in start order (the plant last: it waits for all)."""
+    _check_setup(controller)
+    return (RECORDER, PID, *((FXLMS,) if controller != "none" else ()), PLANT)
+
+
+def parameter_files(controller: str, directory: Path | None = None) -> tuple[Path, ...]:
+    """The shipped parameter files of a setup: the rig's, then the controller's."""
+    _check_setup(controller)
+    d = directory or config_dir()
+    return d / "rig.yaml", d / f"controller_{controller}.yaml"
+
+
+def _check_setup(controller: str) -> None:
+    if controller not in CONTROLLER_SETUPS:
+        raise ParameterError(f"controller {controller!r} is not one of "
+                             f"{', '.join(CONTROLLER_SETUPS)}")
+
+
+def load_graph_parameters(files: tuple[Path, ...]) -> dict[str, dict[str, Any]]:
+    """Each node's parameters from parameter files (later files win), checked by name."""
+    known = {n.name: set(n.parameters) for n in ALL_NODES}
+    merged: dict[str, dict[str, Any]] = {n: {} for n in NODE_NAMES}
+    for path in files:
+        for node, values in load_parameter_file(path, NODE_NAMES, known).items():
+            spec = next(n for n in ALL_NODES if n.name == node)
+            unknown = sorted(set(values) - spec.parameters - ROS_PARAMETERS)
+            if unknown:
+                raise ParameterError(f"parameter file {path}: node {node} has no parameter "
+                                     f"{', '.join(repr(u) for u in unknown)}")
+            merged[node].update(values)
+    return merged
+
+
+def _pick(values: Mapping[str, Any], cls: type) -> dict[str, Any]:
+    names = {f.name for f in dataclasses.fields(cls)}
+    return {k: v for k, v in values.items() if k in names}
+
+
+@dataclass(frozen=True)
+class GraphSetup:
+    """The validated parameters of a graph run (what each node will construct)."""
+
+    rig: RigParameters
+    plant: PlantOptions
+    gains: PidGains
+    fxlms: FxlmsConfig | None
+    fxlms_options: dict[str, Any]
+
+
+def validate(controller: str, params: dict[str, dict[str, Any]]) -> GraphSetup:
+    """Build every node's parameter objects, so a bad value fails before any node starts."""
+    plant = params["plant_node"]
+    rig = RigParameters.from_mapping(_pick(plant, RigParameters), origin="plant_node")
+    for node in ("pid_node", "fxlms_node"):
+        other = RigParameters.from_mapping(_pick(params[node], RigParameters), origin=node)
+        if controller != "none" or node == "pid_node":
+            differs = sorted(k for k, v in other.as_dict().items() if rig.as_dict()[k] != v)
+            if differs:
+                raise ParameterError(f"{node} and plant_node disagree on the rig parameter(s) "
+                                     f"{', '.join(differs)}: put them under '/**'")
+    options = PlantOptions.from_mapping(_pick(plant, PlantOptions), origin="plant_node")
+    if options.fxlms != (controller != "none"):
+        raise ParameterError(f"plant_node parameter 'fxlms' = {options.fxlms} does not match "
+                             f"controller {controller}")
+    gains = PidGains.from_mapping(_pick(params["pid_node"], PidGains), origin="pid_node")
+    fxlms = None
+    if controller != "none":
+        values = dict(_pick(params["fxlms_node"], FxlmsConfig))
+        if "harmonics" in values:
+            values["harmonics"] = tuple(values["harmonics"])
+        fxlms = FxlmsConfig(**values)
+    extra = {k: v for k, v in params["fxlms_node"].items() if k in FXLMS_NODE_OPTIONS}
+    return GraphSetup(rig, options, gains, fxlms, extra)

@@ -1,0 +1,77 @@
+"""Options of the plant node: timing mode, run length, who it waits for and how long.
+
+ROS-free, validated like the rig's parameters (each field has a unit, a range and a
+reason); the plant node declares them as ROS parameters with these descriptors.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.physics.parameters import _check, _coerce, _spec
+from gear_whine_ros.topics import TICK_QOS
+
+MODES = ("lockstep", "realtime")
+
+
+@dataclass(frozen=True)
+class PlantOptions:
+    """How the plant node runs (the physics is in RigParameters)."""
+
+    mode: str = _spec("lockstep", "-", "lockstep: advance a tick once every controller has "
+                      "answered it (simulation time on /clock, deterministic); realtime: "
+                      "paced by the wall clock, never waits, applies the latest command",
+                      "issue 4", choices=MODES)
+    duration: float = _spec(0.0, "s", "simulated time to run, then stop (0: until stopped)",
+                            "chosen", low=0.0, high=1e6)
+    fxlms: bool = _spec(True, "-", "an FxLMS node answers /drive/torque_ripple (false: the "
+                        "ripple is zero and nobody is waited for)", "chosen")
+    recorder: bool = _spec(True, "-", "a recorder_node records the run: the plant waits for "
+                           "it at start, never leads it by more than recorder_window ticks "
+                           "in lockstep and lets it catch up before exiting", "chosen")
+    command_timeout: float = _spec(2.0, "s", "lockstep: wall-clock wait for a tick's "
+                                   "commands; then the PID's silence is an error and the "
+                                   "FxLMS is dropped (its ripple fades out)", "chosen",
+                                   low=0.0, low_open=True, high=600.0)
+    startup_timeout: float = _spec(30.0, "s", "wall-clock wait for the controllers and the "
+                                   "recorder to appear on the graph", "chosen", low=0.0,
+                                   low_open=True, high=3600.0)
+    clock_rate: float = _spec(1000.0, "Hz", "/clock publications per second of simulated "
+                              "time (ros2 bag play uses 40 Hz; every tick would double the "
+                              "messages each node receives)", "chosen", low=0.0,
+                              low_open=True, high=1e6)
+    recorder_window: int = _spec(500, "ticks", "lockstep: most ticks the plant may lead the "
+                                 "recorder by; below the topics' history depth, so no "
+                                 "message is overwritten before it is recorded", "chosen",
+                                 low=1, high=TICK_QOS.depth - 1)
+    ripple_fade: float = _spec(0.01, "s", "simulated time over which a dropped or stale "
+                               "ripple fades to zero (no torque step)", "chosen", low=0.0,
+                               low_open=True, high=10.0)
+    command_max_age: float = _spec(0.05, "s", "realtime: a command older than this is stale "
+                                   "(the ripple fades to zero, the steady torque is held)",
+                                   "chosen", low=0.0, low_open=True, high=60.0)
+    stats_period: float = _spec(1.0, "s", "realtime: wall-clock period of /rig/timing",
+                                "chosen", low=0.01, high=3600.0)
+    summary_file: str = _spec("", "path", "write the run's timing summary here as JSON at "
+                              "shutdown (empty: only print it)", "chosen")
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            _check(f, getattr(self, f.name))
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any], origin: str = "configuration"
+                     ) -> PlantOptions:
+        names = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - set(names))
+        if unknown:
+            raise ParameterError(f"{origin}: unknown plant option(s) {', '.join(unknown)}")
+        kwargs = {k: _coerce(names[k], v, origin) for k, v in values.items()}
+        try:
+            return cls(**kwargs)
+        except ParameterError as exc:
+            raise ParameterError(f"{origin}: {exc}") from None
