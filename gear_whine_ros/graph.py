@@ -76,8 +76,8 @@ def load_graph_parameters(files: tuple[Path, ...]) -> dict[str, dict[str, Any]]:
             spec = next(n for n in ALL_NODES if n.name == node)
             unknown = sorted(set(values) - spec.parameters - ROS_PARAMETERS)
             if unknown:
-                raise ParameterError(f"parameter file {path}: node {node} has no parameter "
-                                     f"{', '.join(repr(u) for u in unknown)}")
+                raise ParameterError(f"parameter file {path}: unknown parameter "
+                                     f"{', '.join(repr(u) for u in unknown)} of node {node}")
             merged[node].update(values)
     return merged
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -56,6 +57,7 @@ from gear_whine_ros.topics import (
 SETTLE = 0.5  # [s] after discovery, for the peers' side of the matching to complete
 FINAL_WAIT = 10.0  # [s] longest wait for the recorder to confirm the last tick
 LATENCY_RING = 4096  # ticks whose publish times are kept for the latency
+DRAIN_MAX = 64  # callbacks handled at most before a realtime tick
 
 
 class PlantNode(Node):
@@ -91,6 +93,7 @@ class PlantNode(Node):
         self.published_at = [math.nan] * LATENCY_RING
         self.progress = -1
         self.invalid_commands = 0
+        self.callbacks = 0
         self.readers = {spec.name: MessageReader(spec, ("wrench.torque.z",))
                         for spec in (STEADY_TORQUE, TORQUE_RIPPLE)}
         for spec in (STEADY_TORQUE, TORQUE_RIPPLE):
@@ -105,6 +108,7 @@ class PlantNode(Node):
 
     # ---------------------------------------------------------------- callbacks
     def on_command(self, name: str, data: bytes) -> None:
+        self.callbacks += 1
         read = self.readers[name].read(data)
         if read is None:
             self.invalid_commands += 1
@@ -120,7 +124,16 @@ class PlantNode(Node):
         else:
             self.gate.offer(name, stamp, value)
 
+    def drain(self, spin) -> None:
+        """Handle the callbacks that are ready now (spin_once handles one per call)."""
+        for _ in range(DRAIN_MAX):
+            before = self.callbacks
+            spin(0.0)
+            if self.callbacks == before:
+                return
+
     def on_progress(self, msg: Int64) -> None:
+        self.callbacks += 1
         self.progress = max(self.progress, int(msg.data))
 
     # ---------------------------------------------------------------- one tick
@@ -148,6 +161,8 @@ class PlantNode(Node):
         self.wait_for_peers(spin, stopped)
         last = (round(self.options.duration / self.plant.period)
                 if self.options.duration > 0 else None)
+        self.get_logger().info(f"every peer is there: {self.options.mode}, "
+                               f"{self.rig.sensor_rate:g} Hz, ticking")
         start = time.perf_counter()
         try:
             if self.realtime:
@@ -183,14 +198,26 @@ class PlantNode(Node):
             if self.options.recorder and stamp - self.progress > window:
                 self.wait_for_recorder(spin, stopped, stamp - window)
 
+    def raise_priority(self) -> None:
+        """SCHED_FIFO for the pacing loop: the other nodes cannot preempt a tick."""
+        priority = self.options.realtime_priority
+        if priority == 0:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (AttributeError, OSError) as exc:
+            self.get_logger().warning(f"no real-time priority ({exc}): ticks may be late "
+                                      "when the other nodes compete for the CPU")
+
     def run_realtime(self, spin, stopped, last: int | None) -> None:
         period = self.plant.period
+        self.raise_priority()
         k = 0
-        t0 = time.perf_counter()
-        next_stats = t0 + self.options.stats_period
+        due = time.perf_counter() + period
+        next_stats = due + self.options.stats_period
         while not stopped() and (last is None or k < last):
-            due = t0 + (k + 1) * period
-            while (now := time.perf_counter()) < due:  # take commands until the tick is due
+            self.drain(spin)  # every command that has arrived, also when running late
+            while (now := time.perf_counter()) < due:  # and more until the tick is due
                 spin(due - now)
             stamp = self.stamp(k)
             command = self.latest.apply(stamp)  # the M_d applied from t_k on
@@ -207,11 +234,14 @@ class PlantNode(Node):
             self.stats.tick(due, now, finish,
                             self.latest.age_ticks(STEADY_TORQUE.name, self.stamp(k - 1),
                                                   self.period_ns))
+            # The next tick is due one period later; after an overrun (a missed deadline)
+            # the schedule restarts from now instead of running a burst of late ticks.
+            due = max(due + period, finish)
             if finish >= next_stats:
                 next_stats = finish + self.options.stats_period
                 self.publish_timing()
         if k > 0:  # the command for the last tick, so every topic has one per tick
-            spin(0.0)
+            self.drain(spin)
             self.publish_torque(self.stamp(k), self.latest.apply(self.stamp(k)))
 
     def publish_timing(self) -> None:
@@ -219,9 +249,9 @@ class PlantNode(Node):
         self.timing_pub.publish(messages.labelled_array(tuple(window), list(window.values())))
 
     # ---------------------------------------------------------------- waiting
-    @staticmethod
-    def wait(spin, stopped, done: Callable[[], bool], timeout: float) -> bool:
-        """Spin until done() or the timeout [s] (wall clock) or a stop; True if done."""
+    def wait(self, spin, stopped, done: Callable[[], bool], timeout: float) -> bool:
+        """Spin until done() or the timeout [s] (wall clock) or a stop; True if done.
+        """
         if done():
             return True
         deadline = time.monotonic() + timeout
@@ -284,10 +314,7 @@ class PlantNode(Node):
     def finish(self, spin) -> None:
         if self.options.recorder and self.ticks:
             last = self.stamp(self.ticks)
-            deadline = time.monotonic() + FINAL_WAIT
-            while self.progress < last and time.monotonic() < deadline:
-                spin(SPIN_STEP)
-            if self.progress < last:
+            if not self.wait(spin, lambda: False, lambda: self.progress >= last, FINAL_WAIT):
                 self.get_logger().warning(f"recorder_node confirmed ticks up to "
                                           f"{max(self.progress, 0) / 1e9:.4f} s of "
                                           f"{last / 1e9:.4f} s")

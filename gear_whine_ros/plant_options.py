@@ -56,6 +56,10 @@ class PlantOptions:
                                    "chosen", low=0.0, low_open=True, high=60.0)
     stats_period: float = _spec(1.0, "s", "realtime: wall-clock period of /rig/timing",
                                 "chosen", low=0.01, high=3600.0)
+    realtime_priority: int = _spec(50, "-", "realtime: SCHED_FIFO priority of the plant's "
+                                   "process (Linux; needs root or CAP_SYS_NICE, else it runs "
+                                   "unprivileged and says so); 0: ordinary scheduling",
+                                   "chosen", low=0, high=99)
     summary_file: str = _spec("", "path", "write the run's timing summary here as JSON at "
                               "shutdown (empty: only print it)", "chosen")
 

@@ -6,8 +6,10 @@ to zero over the fade time (a ripple computed for another phase of the mesh woul
 excite rather than cancel), the steady torque is held (the speed loop's last word is
 the safest torque there is). Both are reported once, and again when fresh.
 
-Timing of tick k, due at wall time t0 + k T: its *lateness* (jitter) is start - due;
-it *misses its deadline* when it finishes after the next tick is due (due + T). The
+Timing of a tick, due one period T after the previous one was due: its *lateness*
+(jitter) is start - due; it *misses its deadline* when it finishes after the next tick
+is due (due + T), and the schedule then restarts from its finish (no burst of late
+ticks to catch up: simulation time runs slower than the wall clock instead). The
 command *age* is the current tick minus the tick a command answered, in ticks; the
 *latency* is the wall time from publishing a tick's sensors to receiving its answer.
 """
@@ -98,12 +100,14 @@ class TimingStats:
     def __init__(self, period: float) -> None:
         self.period = period
         self.lateness = array("d")  # [s] per tick
+        self.work = array("d")  # [s] per tick: its own computing and publishing
         self.misses = 0
         self.ages = array("d")  # [ticks] per tick, the answer's age when applied
         self.latency = array("d")  # [s] per answer received
 
     def tick(self, due: float, start: float, finish: float, age: float) -> None:
         self.lateness.append(start - due)
+        self.work.append(finish - start)
         if finish > due + self.period:
             self.misses += 1
         if math.isfinite(age):
@@ -117,6 +121,7 @@ class TimingStats:
         marks = getattr(self, "_marks", (0, 0, 0))
         part = TimingStats(self.period)
         part.lateness = self.lateness[marks[0]:]
+        part.work = self.work[marks[0]:]
         part.ages = self.ages[marks[1]:]
         part.latency = self.latency[marks[2]:]
         self._marks = (len(self.lateness), len(self.ages), len(self.latency))
@@ -131,6 +136,8 @@ class TimingStats:
             "jitter_p50_us": _percentile(self.lateness, 50) * 1e6,
             "jitter_p99_us": _percentile(self.lateness, 99) * 1e6,
             "jitter_max_us": (max(self.lateness) if n else math.nan) * 1e6,
+            "tick_work_p50_us": _percentile(self.work, 50) * 1e6,
+            "tick_work_p99_us": _percentile(self.work, 99) * 1e6,
             "command_age_p50_ticks": _percentile(self.ages, 50),
             "command_age_p99_ticks": _percentile(self.ages, 99),
             "latency_p50_us": _percentile(self.latency, 50) * 1e6,
@@ -143,6 +150,7 @@ def format_timing(s: dict[str, float]) -> str:
     return (f"realtime: {s['ticks']:.0f} ticks, {s['deadline_misses']:.0f} deadline misses "
             f"({100 * s['miss_fraction']:.3f} %), jitter p50/p99/max "
             f"{s['jitter_p50_us']:.0f}/{s['jitter_p99_us']:.0f}/{s['jitter_max_us']:.0f} us, "
+            f"tick work p50/p99 {s['tick_work_p50_us']:.0f}/{s['tick_work_p99_us']:.0f} us, "
             f"command age p50/p99 {s['command_age_p50_ticks']:.1f}/"
             f"{s['command_age_p99_ticks']:.1f} ticks, sensor-to-command latency p50/p99 "
             f"{s['latency_p50_us']:.0f}/{s['latency_p99_us']:.0f} us")

@@ -5,7 +5,7 @@ every message would cost several times the recording (platform notes). The bag i
 the offline runner's format (bag.raw_writer); log times are simulation time like
 there: a stamped message's header.stamp; the i-th /rig/mesh message gets the stamp of
 the i-th encoder message (both one per tick, in order), /fxlms/weights the stamp of
-the ripple its node published just before it.
+the ripple its node published just before it (by the DDS source timestamps).
 
 The recorder tells the plant how far it got (/recorder/progress: the latest tick it
 holds on every plant and PID topic), so in lock-step the plant never outruns it by
@@ -18,7 +18,9 @@ from __future__ import annotations
 import sys
 import time
 from array import array
+from collections import deque
 
+import rclpy
 from rclpy.node import Node
 from std_msgs.msg import Int64
 
@@ -26,7 +28,7 @@ from gear_whine_ros.bag.raw_writer import RawBagWriter
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.parameters import declare_value
-from gear_whine_ros.ros.runtime import SPIN_STEP, qos, run_node
+from gear_whine_ros.ros.runtime import qos, run_node
 from gear_whine_ros.ros.wire import SENSOR_TOPICS, stamp_of
 from gear_whine_ros.topics import (
     DRIVE_TORQUE,
@@ -46,6 +48,8 @@ RECORDED = (*TOPICS, RIG_TIMING)
 # FxLMS may be stopped mid-run, and the plant goes on without it).
 PROGRESS_TOPICS = (*SENSOR_TOPICS, DRIVE_TORQUE.name, STEADY_TORQUE.name)
 PROGRESS_EVERY = 0.01  # [s] wall clock between progress messages, at most
+POLL = 0.001  # [s] wait when nothing has arrived
+RIPPLES_KEPT = 1000  # recent ripples' (publish time, stamp), to stamp the weights
 QUIET = 0.3  # [s] without a message before a stopping recorder closes the bag
 DRAIN_LIMIT = 5.0  # [s] longest a stopping recorder keeps taking messages
 
@@ -63,34 +67,66 @@ class RecorderNode(Node):
         self.last: dict[str, int] = {}
         self.encoder_stamps = array("q")
         self.mesh_count = 0
-        self.received = 0
+        self.mesh_pending: deque[bytes] = deque()
+        self.ripples: deque[tuple[int, int]] = deque(maxlen=RIPPLES_KEPT)  # (sent, stamp)
         self.progress_pub = self.create_publisher(Int64, RECORDER_PROGRESS.name,
                                                   qos(RECORDER_PROGRESS))
         self.progress = -1
         self.progress_sent_at = 0.0
-        for spec in specs.values():
-            self.create_subscription(messages.message_class(spec.msgtype), spec.name,
-                                     lambda data, name=spec.name: self.on_message(name, data),
-                                     qos(spec), raw=True)
+        # The recording subscriptions live on a node of their own that no executor spins:
+        # the loop takes their messages itself, all that have arrived, every POLL seconds.
+        # Delivered one callback each, a message cost ~35 us of executor overhead here.
+        self.taps = rclpy.create_node("recorder_node_taps", context=self.context,
+                                      use_global_arguments=False,
+                                      start_parameter_services=False)
+        self.subscriptions_to_record = {
+            spec.name: self.taps.create_subscription(
+                messages.message_class(spec.msgtype), spec.name, _never_called, qos(spec),
+                raw=True)
+            for spec in specs.values()}
 
-    def on_message(self, topic: str, data: bytes) -> None:
-        self.received += 1
+    def weights_stamp(self, sent_ns: int) -> int:
+        """The stamp of the ripple its node published last before these weights."""
+        self.take_topic(TORQUE_RIPPLE.name)
+        for ripple_sent, stamp in reversed(self.ripples):
+            if ripple_sent <= sent_ns:
+                return stamp
+        return self.last.get(TORQUE_RIPPLE.name, 0)
+
+    def on_message(self, topic: str, data: bytes, sent_ns: int = 0) -> None:
         if topic == MESH.name:  # one per tick, like the encoder: the i-th has its stamp
-            i = self.mesh_count
-            self.mesh_count += 1
-            stamp = (self.encoder_stamps[i] if i < len(self.encoder_stamps)
-                     else self.last.get(ENCODER.name, 0))
+            self.mesh_pending.append(data)
+            self.write_mesh()
+            return
+        if topic == FXLMS_WEIGHTS.name:
+            stamp = self.weights_stamp(sent_ns)
         elif TOPICS_BY_NAME.get(topic, RIG_TIMING).frame_id is None:
-            source = TORQUE_RIPPLE.name if topic == FXLMS_WEIGHTS.name else ENCODER.name
-            stamp = self.last.get(source, 0)
+            stamp = self.last.get(ENCODER.name, 0)
         else:
             stamp = stamp_of(data)
             if stamp is None:
                 return  # cannot be a message of this type: not recorded
-            if topic == ENCODER.name:
-                self.encoder_stamps.append(stamp)
         self.writer.write(topic, stamp, data)
         self.last[topic] = stamp
+        if topic == ENCODER.name:
+            self.encoder_stamps.append(stamp)
+            self.write_mesh()
+        elif topic == TORQUE_RIPPLE.name:
+            self.ripples.append((sent_ns, stamp))
+
+    def write_mesh(self, flush: bool = False) -> None:
+        """Write the /rig/mesh messages whose encoder message (their stamp) is here.
+
+        A mesh message can be taken before its tick's encoder message (the topics are
+        polled in turn); it waits for it. `flush`: the end, the rest get the last stamp.
+        """
+        while self.mesh_pending and (flush or self.mesh_count < len(self.encoder_stamps)):
+            i = self.mesh_count
+            stamp = (self.encoder_stamps[i] if i < len(self.encoder_stamps)
+                     else self.last.get(ENCODER.name, 0))
+            self.writer.write(MESH.name, stamp, self.mesh_pending.popleft())
+            self.mesh_count += 1
+            self.last[MESH.name] = stamp
 
     def update_progress(self) -> None:
         """Publish the latest tick held on every progress topic seen, when it moved."""
@@ -101,9 +137,22 @@ class RecorderNode(Node):
             self.progress, self.progress_sent_at = progress, now
             self.progress_pub.publish(Int64(data=progress))
 
+    def take(self) -> int:
+        """Record every message that has arrived on the recorded topics; how many."""
+        return sum(self.take_topic(name) for name in self.subscriptions_to_record)
+
+    def take_topic(self, name: str) -> int:
+        sub = self.subscriptions_to_record[name]
+        taken = 0
+        while (got := sub.handle.take_message(sub.msg_type, True)) is not None:
+            self.on_message(name, got[0], got[1].get("source_timestamp", 0))
+            taken += 1
+        return taken
+
     def run(self, spin, stopped) -> int:
         while not stopped():
-            spin(SPIN_STEP if self.progress == -1 else PROGRESS_EVERY)
+            if not self.take():
+                spin(POLL)  # this node's own events (parameters, clock), or a short wait
             self.update_progress()
         self.drain(spin)
         return 0
@@ -111,11 +160,12 @@ class RecorderNode(Node):
     def drain(self, spin) -> None:
         """Take what is still on its way, then finalise the bag."""
         start = last_count_at = time.monotonic()
-        count = self.received
         while time.monotonic() - last_count_at < QUIET and time.monotonic() - start < DRAIN_LIMIT:
-            spin(0.02)
-            if self.received != count:
-                count, last_count_at = self.received, time.monotonic()
+            if self.take():
+                last_count_at = time.monotonic()
+            else:
+                spin(POLL)
+        self.write_mesh(flush=True)
         self.writer.close()
         counts = {t: n for t, n in self.writer.counts.items() if n}
         print(f"recorder_node: {sum(counts.values())} messages on {len(counts)} topics in "
@@ -124,7 +174,12 @@ class RecorderNode(Node):
 
     def destroy_node(self) -> None:
         self.writer.close()  # also on an error: what was recorded stays readable
+        self.taps.destroy_node()
         super().destroy_node()
+
+
+def _never_called(_: bytes) -> None:  # the taps node is never spun (RecorderNode.take)
+    raise AssertionError("recorder taps are taken, not delivered")
 
 
 def main(args: list[str] | None = None) -> int:

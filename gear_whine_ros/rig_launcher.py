@@ -110,6 +110,7 @@ def _start(spec: NodeSpec, files: list[Path], env: dict[str, str], logs: Path,
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             stdin=subprocess.DEVNULL, text=True, bufsize=1,
                             start_new_session=True)  # a Ctrl-C reaches us, we stop them
+    (logs / f"{spec.name}.pid").write_text(f"{proc.pid}\n")  # for users and tests to watch
     log_path = logs / f"{spec.name}.log"
     reader = threading.Thread(target=_pump, daemon=True,
                               args=(proc.stdout, log_path.open("w"), f"[{spec.name}] ", echo))

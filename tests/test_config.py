@@ -11,16 +11,23 @@ from gear_whine_ros.config import load_parameter_file
 from gear_whine_ros.control.pid import PidGains
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.plant_options import PlantOptions
 
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "rig.yaml"
 
 
 def test_rig_yaml_is_the_defaults() -> None:
-    known = {"plant_node": {f.name for f in dataclasses.fields(RigParameters)},
-             "pid_node": {f.name for f in dataclasses.fields(PidGains)}}
-    sections = load_parameter_file(CONFIG, ("plant_node", "pid_node"), known)
-    assert RigParameters.from_mapping(sections["plant_node"]) == RigParameters()
-    assert PidGains.from_mapping(sections["pid_node"]) == PidGains()
+    known = {"plant_node": {f.name for f in dataclasses.fields(RigParameters)}
+             | {f.name for f in dataclasses.fields(PlantOptions)},
+             "pid_node": {f.name for f in dataclasses.fields(PidGains)},
+             "recorder_node": {"output"}}
+    sections = load_parameter_file(CONFIG, ("plant_node", "pid_node", "recorder_node"), known)
+    rig = {k: v for k, v in sections["plant_node"].items() if k in known["plant_node"]
+           and k not in {f.name for f in dataclasses.fields(PlantOptions)}}
+    assert RigParameters.from_mapping(rig) == RigParameters()
+    gains = {k: v for k, v in sections["pid_node"].items() if k != "use_sim_time"}
+    assert PidGains.from_mapping(gains) == PidGains()
+    assert sections["pid_node"].get("use_sim_time") is True  # every node follows /clock
 
 
 def test_wildcard_section_applies_to_every_node(tmp_path: Path) -> None:

@@ -273,3 +273,52 @@ def test_node_executables_installed_and_run(ws: Workspace) -> None:
     assert result.returncode == 2, result.stderr
     assert result.stderr.strip().startswith("pid_node: error:"), result.stderr
     assert "Traceback" not in result.stderr
+
+
+# -- the nodes: ros2 run gear_whine_ros <node> ---------------------------------------------
+NODE_EXECUTABLES = ("recorder_node", "pid_node", "fxlms_node", "plant_node")  # start order
+GRAPH_DOMAIN = 173
+
+
+def test_node_executables_resolve_through_the_ament_index(ws: Workspace) -> None:
+    code = ("import json; from ament_index_python.packages import get_package_prefix; "
+            f"print(json.dumps(get_package_prefix({PACKAGE!r})))")
+    prefix = Path(json.loads(_python(code, ws)))
+    for name in NODE_EXECUTABLES:
+        exe = prefix / "lib" / PACKAGE / name
+        assert exe.is_file() and os.access(exe, os.X_OK), exe
+    assert (ws.share / "launch" / "rig.launch.py").is_file()
+
+
+def test_installed_nodes_run_as_a_graph_with_the_installed_parameter_files(
+        ws: Workspace, tmp_path: Path) -> None:
+    """Every installed node runs (--ros-args --params-file ...): a 0.05 s lock-step graph."""
+    config = ws.share / "config"
+    override = tmp_path / "short.yaml"
+    override.write_text("plant_node:\n  ros__parameters:\n    duration: 0.05\n"
+                        f"recorder_node:\n  ros__parameters:\n    output: {tmp_path / 'bag'}\n")
+    args = ["--ros-args", "--params-file", str(config / "rig.yaml"), "--params-file",
+            str(config / "controller_B.yaml"), "--params-file", str(override)]
+    env = {**ws.runtime_env(), "ROS_DOMAIN_ID": str(GRAPH_DOMAIN),
+           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    procs = {}
+    try:
+        for name in NODE_EXECUTABLES:
+            procs[name] = subprocess.Popen(
+                [str(ws.prefix / "lib" / PACKAGE / name), *args], cwd=tmp_path, env=env,
+                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        plant_out, _ = procs["plant_node"].communicate(timeout=RUN_TIMEOUT)
+        assert procs["plant_node"].returncode == 0, plant_out
+        assert "500 ticks" in plant_out, plant_out
+        outputs = {}
+        for name in ("recorder_node", "pid_node", "fxlms_node"):
+            procs[name].send_signal(signal.SIGINT)  # our own child, by its PID
+            outputs[name], _ = procs[name].communicate(timeout=RUN_TIMEOUT)
+            assert procs[name].returncode == 0, outputs[name]
+        assert "/rig/encoder 500" in outputs["recorder_node"], outputs["recorder_node"]
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert (tmp_path / "bag" / "metadata.yaml").is_file()

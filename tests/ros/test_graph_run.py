@@ -1,0 +1,231 @@
+"""The node graph as real processes (gear-whine rig): lock-step, real time, failures.
+
+Each graph runs on its own ROS domain; the launcher stops only the processes it
+started, by PID, and bounds every wait (rig_launcher).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gear_whine_ros import analysis
+from gear_whine_ros.bag.rig_bag import read_rig_bag
+from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
+from gear_whine_ros.control.secondary_path import load_secondary_path
+from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.resources import secondary_path_file
+from gear_whine_ros.rig_launcher import run_rig
+from gear_whine_ros.rig_report import findings
+from gear_whine_ros.simulate import Control, simulate
+from gear_whine_ros.topics import FXLMS_WEIGHTS, TICK_TOPICS, TORQUE_RIPPLE
+
+REPO = Path(__file__).resolve().parents[2]
+DOMAIN_LOCKSTEP, DOMAIN_REALTIME, DOMAIN_KILL, DOMAIN_REPEAT = 178, 179, 180, 181
+DURATION = 1.0  # [s] simulated: 0.5 s baseline, 0.5 s controller B
+TICKS = 10_000
+
+
+@pytest.fixture(scope="module")
+def lockstep_b(tmp_path_factory: pytest.TempPathFactory):
+    out = tmp_path_factory.mktemp("rig") / "b"
+    run = run_rig("B", DURATION, out, domain_id=DOMAIN_LOCKSTEP, echo=False)
+    return run
+
+
+@pytest.fixture(scope="module")
+def offline_b(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    bag = tmp_path_factory.mktemp("offline") / "b"
+    signal_b = CONTROLLERS["B"]
+    control = Control(FxlmsConfig(error_signal=signal_b),
+                      load_secondary_path(secondary_path_file(signal_b)), start_time=0.5)
+    simulate(RigParameters(), DURATION, out=bag, progress=False, control=control)
+    return bag
+
+
+def test_lockstep_run_ends_cleanly_with_every_message(lockstep_b) -> None:
+    assert lockstep_b.exit_codes == {"recorder_node": 0, "pid_node": 0, "fxlms_node": 0,
+                                     "plant_node": 0}, (lockstep_b.out / "logs")
+    assert lockstep_b.summary["ticks"] == TICKS
+    data = read_rig_bag(lockstep_b.bag)
+    for spec in TICK_TOPICS:
+        assert len(data[spec.name]["time_ns"]) == TICKS, spec.name
+    assert len(data[FXLMS_WEIGHTS.name]["time_ns"]) == TICKS // 10
+    stamps = data["/rig/encoder"]["stamp_ns"]
+    np.testing.assert_array_equal(np.diff(stamps), 100_000)  # no gap, no duplicate
+    print(f"\nlockstep B, {DURATION:g} s: {lockstep_b.summary['wall_s']:.2f} s wall "
+          f"({lockstep_b.summary['real_time_factor']:.3f}x real time)")
+
+
+def test_lockstep_b_attenuates_y_g_at_the_mesh_orders(lockstep_b) -> None:
+    f = findings(lockstep_b)
+    assert not f.missing
+    db = f.attenuation_db["y_g_ddot"]
+    print(f"\ny_g'' change at orders 1-3 (0.75-1.00 s vs 0.20-0.50 s): {np.round(db, 1)} dB")
+    assert np.all(db < -15.0), db
+
+
+def test_lockstep_graph_equals_the_offline_runner(lockstep_b, offline_b) -> None:
+    graph, offline = read_rig_bag(lockstep_b.bag), read_rig_bag(offline_b)
+    assert set(offline) <= set(graph)
+    for topic in set(graph) - set(offline):  # the graph's diagnostics, realtime only
+        assert not len(graph[topic]["time_ns"]), topic
+    worst = 0.0
+    for topic, fields in offline.items():
+        for name, values in fields.items():
+            if isinstance(values, np.ndarray) and values.size:
+                other = graph[topic][name]
+                assert other.shape == values.shape, (topic, name)
+                if values.dtype.kind == "f":
+                    scale = max(float(np.max(np.abs(values))), 1e-300)
+                    worst = max(worst, float(np.max(np.abs(other - values))) / scale)
+                else:
+                    np.testing.assert_array_equal(other, values, err_msg=f"{topic} {name}")
+    a = analysis.analyse(analysis.load(lockstep_b.bag), 0.75, 1.0)
+    b = analysis.analyse(analysis.load(offline_b), 0.75, 1.0)
+    db = {k: 20 * np.log10(a.orders[k] / b.orders[k]) for k in a.orders}
+    print(f"\ngraph vs offline: largest sample difference {worst:g} of the field's range; "
+          f"order amplitudes within {max(float(np.max(np.abs(v))) for v in db.values()):.2e} dB")
+    # The same compiled updates with the same timing: identical samples when every process
+    # loads the numba cache; a process that compiled cold has differed by an ulp.
+    assert worst <= 1e-9
+    for label, values in db.items():
+        assert np.all(np.abs(values) <= 0.5), (label, values)
+
+
+def test_lockstep_is_deterministic(lockstep_b, tmp_path: Path) -> None:
+    again = run_rig("B", 0.2, tmp_path / "again", domain_id=DOMAIN_REPEAT, echo=False)
+    first, second = read_rig_bag(lockstep_b.bag), read_rig_bag(again.bag)
+    n = again.summary["ticks"]
+    assert n == 2000
+    worst = 0.0
+    for topic in (spec.name for spec in TICK_TOPICS):
+        for name, values in second[topic].items():
+            if isinstance(values, np.ndarray) and values.size:
+                if values.dtype.kind != "f":  # stamps and log times: exactly equal
+                    np.testing.assert_array_equal(values, first[topic][name][:n],
+                                                  err_msg=f"{topic} {name}")
+                    continue
+                scale = max(float(np.max(np.abs(values))), 1e-300)
+                worst = max(worst, float(np.max(np.abs(values - first[topic][name][:n])))
+                            / scale)
+    print(f"\nrepeated lock-step run: largest sample difference {worst:g} of the range")
+    assert worst <= 1e-9  # identical with a warm numba cache (see the equivalence test)
+
+
+def test_realtime_smoke_has_timing_within_target(tmp_path: Path) -> None:
+    run = run_rig("none", 3.0, tmp_path / "rt", mode="realtime", rate=500.0,
+                  domain_id=DOMAIN_REALTIME, echo=False)
+    assert run.exit_codes["plant_node"] == 0
+    timing = run.summary["timing"]
+    print(f"\nrealtime 500 Hz, 3 s: {timing['deadline_misses']:.0f} misses of "
+          f"{timing['ticks']:.0f}, jitter p99 {timing['jitter_p99_us']:.0f} us, "
+          f"command age p99 {timing['command_age_p99_ticks']:.1f} ticks, latency p50/p99 "
+          f"{timing['latency_p50_us']:.0f}/{timing['latency_p99_us']:.0f} us")
+    assert timing["ticks"] == 1500
+    for key in ("deadline_misses", "jitter_p99_us", "command_age_p99_ticks",
+                "latency_p99_us"):
+        assert np.isfinite(timing[key]), key
+    assert timing["miss_fraction"] < 0.01
+    assert timing["command_age_p99_ticks"] <= 2.0
+    assert not findings(run).missing  # realtime records every tick as well
+
+
+def _kill_fxlms_once_ticking(out: Path, after: float, killed: list[int]) -> None:
+    """Watch the plant's log; once it ticks, SIGKILL the fxlms_node we started (by PID)."""
+    log = out / "logs" / "plant_node.log"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if log.is_file() and "ticking" in log.read_text():
+            break
+        time.sleep(0.05)
+    time.sleep(after)
+    pid = int((out / "logs" / "fxlms_node.pid").read_text())
+    os.kill(pid, signal.SIGKILL)
+    killed.append(pid)
+
+
+def test_killing_the_fxlms_mid_run_leaves_the_plant_on_steady_torque(tmp_path: Path) -> None:
+    out = tmp_path / "kill"
+    early = tmp_path / "early.yaml"  # the controller on at once, so it is running when killed
+    early.write_text("fxlms_node:\n  ros__parameters:\n    control_start: 0.02\n")
+    killed: list[int] = []
+    watcher = threading.Thread(target=_kill_fxlms_once_ticking, args=(out, 2.0, killed),
+                               daemon=True)
+    watcher.start()
+    run = run_rig("B", 1.5, out, params=early, domain_id=DOMAIN_KILL, echo=False)
+    watcher.join(timeout=5)
+    assert killed, "the watcher never killed fxlms_node"
+    assert run.exit_codes["plant_node"] == 0
+    assert run.exit_codes["fxlms_node"] == -signal.SIGKILL
+    log = (out / "logs" / "plant_node.log").read_text()
+    assert "/drive/torque_ripple: silent beyond the timeout, going on without it" in log
+    data = read_rig_bag(run.bag)  # still a valid, finalised bag
+    ticks = run.summary["ticks"]
+    assert ticks == 15_000
+    assert len(data["/rig/encoder"]["time_ns"]) == ticks
+    ripples = len(data[TORQUE_RIPPLE.name]["time_ns"])
+    assert 0 < ripples < ticks
+    applied = data["/drive/torque"]["wrench.torque.z"] - data["/drive/steady_torque"][
+        "wrench.torque.z"]
+    last_ripple = data[TORQUE_RIPPLE.name]["wrench.torque.z"][-1]
+    assert abs(last_ripple) > 0  # the controller was running when it died
+    fade = run.setup.plant.ripple_fade / run.setup.rig.sensor_period
+    np.testing.assert_array_equal(applied[ripples + int(fade) + 1:], 0.0)  # faded, then zero
+    print(f"\nFxLMS killed after {ripples} ticks; the plant ran to {ticks}, the ripple "
+          f"faded to zero within {fade:.0f} ticks")
+
+
+def _node(module: str, *args: str, domain: int) -> subprocess.CompletedProcess:
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "PYTHONPATH": str(REPO),
+           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True,
+                          text=True, timeout=60, env=env, check=False)
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("plant_node:\n  ros__parameters:\n    mode: [unclosed\n", "not valid YAML at line"),
+    ("- just\n- a list\n", "need node sections"),
+])
+def test_malformed_parameter_file_is_one_line_and_exit_2(tmp_path: Path, text: str,
+                                                         needle: str) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text)
+    result = _node("gear_whine_ros.plant_node", "--ros-args", "--params-file", str(bad),
+                   domain=DOMAIN_KILL)
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr and "[ERROR]" not in result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("plant_node: error: parameter file")
+    assert needle in lines[0], lines[0]
+
+
+def test_bad_plant_option_is_one_line_and_exit_2() -> None:
+    result = _node("gear_whine_ros.plant_node", "--ros-args", "-p", "mode:=sometimes",
+                   domain=DOMAIN_KILL)
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    assert result.stderr.strip().startswith("plant_node: error:")
+    assert "'mode'" in result.stderr
+
+
+def test_rig_refuses_a_bad_parameter_file_before_starting_anything(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("fxlms_node:\n  ros__parameters:\n    step_size: -1.0\n")
+    result = subprocess.run(
+        [sys.executable, "-m", "gear_whine_ros", "rig", "--controller", "B", "--duration",
+         "0.1", "--out", str(tmp_path / "run"), "--params", str(bad)],
+        capture_output=True, text=True, timeout=60, check=False,
+        env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    assert "step_size" in result.stderr and result.stderr.startswith("gear-whine: error:")
+    assert not (tmp_path / "run").exists()

@@ -1,0 +1,22 @@
+"""launch/rig.launch.py: valid Python built from graph.py (launch_ros is not installable
+here, docs/platform.md, so it is checked as source, not run)."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+LAUNCH = Path(__file__).resolve().parents[1] / "launch" / "rig.launch.py"
+
+
+def test_launch_file_takes_nodes_and_parameter_files_from_graph() -> None:
+    tree = ast.parse(LAUNCH.read_text(), str(LAUNCH))
+    imports = {(n.module, a.name) for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
+               for a in n.names}
+    assert ("gear_whine_ros.graph", "nodes") in imports
+    assert ("gear_whine_ros.graph", "parameter_files") in imports
+    functions = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+    assert "generate_launch_description" in functions
+    # No node names spelled out in the launch file: they come from graph.nodes().
+    literals = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)}
+    assert not literals & {"pid_node", "fxlms_node", "recorder_node"}
