@@ -11,7 +11,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from gear_whine_ros.graph import nodes, parameter_files
+from gear_whine_ros.graph import PLANT, RECORDER, nodes, parameter_files
 from launch import LaunchDescription
 
 
@@ -21,9 +21,9 @@ def _graph(context):
     config = Path(get_package_share_directory("gear_whine_ros")) / "config"
     files = [str(p) for p in parameter_files(controller, config)]
     overrides = {
-        "plant_node": {"mode": LaunchConfiguration("mode").perform(context),
+        PLANT.name: {"mode": LaunchConfiguration("mode").perform(context),
                        "duration": float(LaunchConfiguration("duration").perform(context))},
-        "recorder_node": {"output": str(out / "bag")},
+        RECORDER.name: {"output": str(out / "bag")},
     }
     return [Node(package="gear_whine_ros", executable=spec.name, name=spec.name,
                  output="screen", parameters=[*files, overrides.get(spec.name, {})])
