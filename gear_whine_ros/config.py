@@ -28,6 +28,17 @@ WILDCARD = "/**"
 ROS_PARAMETERS = frozenset({"use_sim_time"})  # every ROS node has these
 
 
+def read_yaml_file(path: Path) -> Any:
+    """The YAML document of a parameter file, or an InputFileError naming file and line."""
+    text = read_text_file(path, "parameter file")
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise InputFileError(f"parameter file {path}: not valid YAML{where}") from None
+
+
 def load_parameter_file(path: str | Path, nodes: tuple[str, ...],
                         known: dict[str, set[str]] | None = None) -> dict[str, dict[str, Any]]:
     """Parameters per node name, the wildcard section merged under each node's own.
@@ -36,13 +47,7 @@ def load_parameter_file(path: str | Path, nodes: tuple[str, ...],
     nodes that know it (and must be known to one), without it to every node.
     """
     path = Path(path)
-    text = read_text_file(path, "parameter file")
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise InputFileError(f"parameter file {path}: not valid YAML{where}") from None
+    data = read_yaml_file(path)
     if data is None:
         data = {}
     if not isinstance(data, dict):

@@ -14,16 +14,13 @@ from pathlib import Path
 from types import TracebackType
 
 import numpy as np
-from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
 
-from gear_whine_ros import __version__
 from gear_whine_ros.bag.rig_bag import (
     _MESSAGE_HEADER,
     TYPESTORE,
-    _BulkWriter,
+    open_bag,
     rosbags_qos,
 )
-from gear_whine_ros.errors import InputFileError
 from gear_whine_ros.topics import TopicSpec
 
 FLUSH_MESSAGES = 4096  # records buffered before they go to the MCAP chunk
@@ -38,17 +35,7 @@ class RawBagWriter:
 
     def __init__(self, path: str | Path, topics: tuple[TopicSpec, ...]) -> None:
         self.path = Path(path)
-        if self.path.exists():
-            raise InputFileError(f"bag path exists already, not overwriting: {self.path}")
-        if not self.path.parent.is_dir():
-            raise InputFileError(f"parent directory of bag path does not exist: {self.path}")
-        self._writer = _BulkWriter(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
-        self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-        self._writer.set_custom_data("gear_whine_ros.version", __version__)
-        try:
-            self._writer.open()
-        except Exception as exc:
-            raise InputFileError(f"cannot create bag {self.path}: {exc}") from None
+        self._writer = open_bag(self.path)
         self._ids: dict[str, int] = {}
         for spec in topics:
             conn = self._writer.add_connection(spec.name, spec.msgtype, typestore=TYPESTORE,

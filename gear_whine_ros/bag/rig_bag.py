@@ -492,6 +492,24 @@ class _BulkWriter(Writer):
                 self.max_timestamp = max(self.max_timestamp, int(times.max()))
 
 
+def open_bag(path: Path) -> _BulkWriter:
+    """A new rosbag2 directory (MCAP, zstd chunks) opened for writing; never overwrites."""
+    if path.exists():
+        raise InputFileError(f"bag path exists already, not overwriting: {path}")
+    if not path.parent.is_dir():
+        raise InputFileError(f"parent directory of bag path does not exist: {path}")
+    writer = _BulkWriter(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    # STORAGE = compression inside the MCAP chunks (what Foxglove and ros2 bag read);
+    # FILE would compress the whole file into .mcap.zstd instead.
+    writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    writer.set_custom_data("gear_whine_ros.version", __version__)
+    try:
+        writer.open()
+    except Exception as exc:
+        raise InputFileError(f"cannot create bag {path}: {exc}") from None
+    return writer
+
+
 def rosbags_qos(qos: TopicQos) -> Qos:
     """Convert a `TopicQos` to the rosbags `Qos` recorded as offered_qos_profiles."""
     # Deadline, lifespan and lease 0 s = RMW_DURATION_UNSPECIFIED: "the default",
@@ -551,20 +569,7 @@ class RigBagWriter:
         templates = {spec.name: topic_template(spec, self.mesh_fields) for spec in TICK_TOPICS}
         if self.weight_fields is not None:
             templates[FXLMS_WEIGHTS.name] = topic_template(FXLMS_WEIGHTS, self.weight_fields)
-        if self.path.exists():
-            raise InputFileError(f"bag path exists already, not overwriting: {self.path}")
-        if not self.path.parent.is_dir():
-            raise InputFileError(f"parent directory of bag path does not exist: {self.path}")
-
-        self._writer = _BulkWriter(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
-        # STORAGE = compression inside the MCAP chunks (what Foxglove and ros2 bag read);
-        # FILE would compress the whole file into .mcap.zstd instead.
-        self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-        self._writer.set_custom_data("gear_whine_ros.version", __version__)
-        try:
-            self._writer.open()
-        except Exception as exc:
-            raise InputFileError(f"cannot create bag {self.path}: {exc}") from None
+        self._writer = open_bag(self.path)
 
         self._channels: dict[str, _Channel] = {}
         base = 0

@@ -8,14 +8,14 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import rclpy
-import yaml
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from gear_whine_ros.errors import GearWhineError, InputFileError, read_text_file
+from gear_whine_ros.config import read_yaml_file
+from gear_whine_ros.errors import GearWhineError, InputFileError
 from gear_whine_ros.topics import TopicSpec
 
 try:  # 3-8x the message rate of the single-threaded executor (platform notes)
@@ -55,13 +55,7 @@ def check_parameter_files(args: Sequence[str]) -> None:
     files = [args[i + 1] for i, a in enumerate(args[:-1]) if a == "--params-file"]
     for name in files:
         path = Path(name)
-        text = read_text_file(path, "parameter file")
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            where = f" at line {mark.line + 1}" if mark is not None else ""
-            raise InputFileError(f"parameter file {path}: not valid YAML{where}") from None
+        data = read_yaml_file(path)
         if not isinstance(data, dict) or not all(
                 isinstance(v, dict) and isinstance(v.get("ros__parameters"), dict)
                 for v in data.values()):
