@@ -9,15 +9,18 @@ zstd-chunked MCAP, `metadata.yaml`, the same connections and QoS profiles.
 
 from __future__ import annotations
 
+import contextlib
 from collections import defaultdict
 from pathlib import Path
 from types import TracebackType
+from typing import cast
 
 import numpy as np
 
 from gear_whine_ros.bag.rig_bag import (
     _MESSAGE_HEADER,
     TYPESTORE,
+    _BulkMcapStorage,
     open_bag,
     rosbags_qos,
 )
@@ -74,6 +77,27 @@ class RawBagWriter:
         self._writer.write_block(b"".join(self._pending), index)
         self._pending, self._size = [], 0
         self._index.clear()
+
+    def close_chunk(self) -> None:
+        """Write what is buffered to disk as a complete chunk now (the recorder's timer).
+
+        A killed writer loses at most what came after the last closed chunk.
+        """
+        self.flush()
+        storage = cast(_BulkMcapStorage, self._writer.storage)
+        if storage.pending_bytes:
+            storage.close_chunk()
+
+    def abort(self) -> None:
+        """After a write error (disk full): close the file as it is, without a summary.
+
+        The closed chunks on disk stay readable by `gear-whine bag repair`.
+        """
+        if self._closed:
+            return
+        self._closed = True
+        with contextlib.suppress(OSError):  # the file is as complete as the disk let it be
+            cast(_BulkMcapStorage, self._writer.storage).bio.close()
 
     def close(self) -> None:
         """Finalise the bag; safe to call twice."""

@@ -7,7 +7,7 @@ stream of a chunk in time order. Only chunking and indexing touch Python per chu
 not per message. Everything else (schemas, channels, summary, statistics, the
 `rosbag2` metadata record and `metadata.yaml`) is rosbags' own `Writer`.
 
-Reading uses rosbags `AnyReader` for the bag and its raw CDR bytes; when all messages
+Reading takes the raw CDR bytes from `bag_reader` (which checks the file); when all messages
 of a topic share the first message's layout they are decoded at once with
 `numpy.frombuffer`, otherwise message by message with `deserialize_cdr`.
 """
@@ -15,7 +15,9 @@ of a topic share the first message's layout they are decoded at once with
 from __future__ import annotations
 
 import copy
+import shutil
 import struct
+import zlib
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -25,7 +27,6 @@ from types import TracebackType
 from typing import Any, cast
 
 import numpy as np
-from rosbags.highlevel import AnyReader
 from rosbags.interfaces import (
     Connection,
     Qos,
@@ -49,6 +50,7 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from gear_whine_ros import __version__
+from gear_whine_ros.bag.bag_reader import read_bag
 from gear_whine_ros.errors import InputFileError
 from gear_whine_ros.topics import (
     DRIVE_TORQUE,
@@ -92,6 +94,7 @@ VALUE_PATHS: dict[str, tuple[str, ...]] = {
 _NS_PER_S = 1_000_000_000
 _MAX_TIME_NS = (2**31 - 1) * _NS_PER_S  # header.stamp.sec is int32
 CHUNK_BYTES = 2**20  # uncompressed MCAP chunk size, as rosbags uses
+MIN_FREE_BYTES = 16 * 2**20  # a bag is not started on a disk with less free space
 
 
 # --------------------------------------------------------------------------- CDR templates
@@ -439,7 +442,7 @@ class _BulkMcapStorage(McapWriter):
         write_uint64(rec, chunk.message_start_time)
         write_uint64(rec, chunk.message_end_time)
         write_uint64(rec, chunk.bio.tell())
-        write_uint32(rec, 0)  # uncompressed CRC: 0 = not computed (MCAP spec)
+        write_uint32(rec, zlib.crc32(chunk.bio.getbuffer()))  # readers find damaged chunks
         compressed = self.compressor(chunk.bio.getvalue())
         write_string(rec, self.compression)
         write_uint64(rec, len(compressed))
@@ -470,12 +473,37 @@ class _BulkMcapStorage(McapWriter):
         write_uint64(rec, chunk.bio.tell())
         self.chunks.append(rec)
         self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
+        # To the OS at once: a killed writer leaves every closed chunk readable on disk.
+        self.bio.flush()
 
     def close(self, version: int, metadata: str) -> None:
         """rosbags' `close`, with the MCAP statistics' start time 0 when there are no messages."""
         if not any(self.channel_stats.values()):
             self.message_start_time = 0  # rosbags leaves 2**63 - 1; the MCAP spec says 0
         super().close(version, metadata)
+        _seal(self.path)
+
+
+def _seal(path: Path) -> None:
+    """Write the data-section and summary CRCs into a closed MCAP file (rosbags writes 0).
+
+    With both CRCs (and the chunks'), a reader detects any damaged byte of the file.
+    rosbags puts the data-end record right before the summary the footer points at.
+    """
+    with path.open("r+b") as f:
+        buf = f.read()
+        footer = len(buf) - 8 - 29  # footer record (9 + 20 bytes), then the magic
+        op, length, summary_start = struct.unpack_from("<BQQ", buf, footer)
+        data_end = summary_start - 13
+        if (op, length) != (0x02, 20) or buf[data_end : data_end + 9] != b"\x0f" + _U64_4:
+            raise RuntimeError(f"{path}: unexpected MCAP layout from rosbags, cannot seal")
+        f.seek(data_end + 9)
+        f.write(struct.pack("<I", zlib.crc32(buf[:data_end])))
+        f.seek(footer + 9 + 16)
+        f.write(struct.pack("<I", zlib.crc32(buf[summary_start : footer + 9 + 16])))
+
+
+_U64_4 = struct.pack("<Q", 4)
 
 
 class _BulkWriter(Writer):
@@ -498,6 +526,10 @@ def open_bag(path: Path) -> _BulkWriter:
         raise InputFileError(f"bag path exists already, not overwriting: {path}")
     if not path.parent.is_dir():
         raise InputFileError(f"parent directory of bag path does not exist: {path}")
+    free = shutil.disk_usage(path.parent).free
+    if free < MIN_FREE_BYTES:
+        raise InputFileError(f"cannot create bag {path}: only {free // 2**20} MiB free there, "
+                             f"{MIN_FREE_BYTES // 2**20} MiB needed to start")
     writer = _BulkWriter(path, version=9, storage_plugin=StoragePlugin.MCAP)
     # STORAGE = compression inside the MCAP chunks (what Foxglove and ros2 bag read);
     # FILE would compress the whole file into .mcap.zstd instead.
@@ -819,24 +851,20 @@ def read_rig_bag(path: str | Path) -> dict[str, dict[str, Any]]:
     InputFileError
         The bag is missing, corrupt or not a rosbag2 bag.
     """
-    path = Path(path)
-    if not path.exists():
-        raise InputFileError(f"bag not found: {path}")
-    topics: dict[str, tuple[str, list[int], list[bytes]]] = {}
-    try:
-        with AnyReader([path], default_typestore=TYPESTORE) as reader:
-            for conn in reader.connections:
-                known = topics.setdefault(conn.topic, (conn.msgtype, [], []))
-                if known[0] != conn.msgtype:
-                    raise InputFileError(f"{path}: topic {conn.topic} has several types")
-            by_id = {conn.id: topics[conn.topic] for conn in reader.connections}
-            for conn, timestamp, raw in reader.messages():  # the per-message cost: keep it bare
-                _, times, raws = by_id[conn.id]
-                times.append(timestamp)
-                raws.append(raw)
-        return {name: _decode_topic(*entry) for name, entry in topics.items()}
-    except InputFileError:
-        raise
-    except Exception as exc:  # rosbags, zstd, struct and CDR errors alike: the file is bad
-        reason = " ".join(str(exc).split()) or type(exc).__name__
-        raise InputFileError(f"cannot read bag {path}: {reason}") from None
+    bag = read_bag(path)
+    out = {}
+    for name, info in bag.topics.items():
+        if info.message_encoding != "cdr" and info.msgtype in VALUE_PATHS:
+            raise InputFileError(f"{path}: topic {name} is {info.message_encoding!r}-encoded, "
+                                 "not cdr")
+        idx = bag.indices(name)
+        try:
+            out[name] = _decode_topic(info.msgtype, bag.time_ns[idx].tolist(),
+                                      [bag.data[i] for i in idx])
+        except InputFileError:
+            raise
+        except Exception as exc:  # CDR that does not parse as its type: the data is bad
+            reason = " ".join(str(exc).split()) or type(exc).__name__
+            raise InputFileError(f"{path}: topic {name} does not decode as {info.msgtype} "
+                                 f"({reason})") from None
+    return out

@@ -454,7 +454,7 @@ def test_read_rig_bag_reports_missing_and_corrupt_bags(bag: Path, tmp_path: Path
         read_rig_bag(broken)
     assert "\n" not in str(err.value)
     (broken / "metadata.yaml").write_text("not: [a, bag")
-    with pytest.raises(InputFileError, match="cannot read bag"):
+    with pytest.raises(InputFileError, match="not a readable rosbag2 metadata file"):
         read_rig_bag(broken)
 
 
