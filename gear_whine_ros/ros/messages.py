@@ -12,6 +12,7 @@ Reading is defensive: a command with a NaN/inf torque or a malformed layout is r
 
 from __future__ import annotations
 
+import importlib
 import math
 
 import numpy as np
@@ -43,6 +44,18 @@ _CLASSES = {f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}": cls
 def message_class(msgtype: str) -> type:
     """The rclpy message class of a rig topic's type (``package/msg/Name``)."""
     return _CLASSES[msgtype]
+
+
+def import_message_class(msgtype: str) -> type | None:
+    """The rclpy class of any installed message type ``package/msg/Name``, else None."""
+    package, sep, name = msgtype.partition("/msg/")
+    if not sep or not package.isidentifier() or not name.isidentifier():
+        return None
+    try:
+        cls = getattr(importlib.import_module(f"{package}.msg"), name, None)
+    except ImportError:
+        return None
+    return cls if isinstance(cls, type) and hasattr(cls, "_TYPE_SUPPORT") else None
 
 
 def stamp(time_ns: int) -> Time:
