@@ -10,11 +10,15 @@ the ripple its node published just before it (by the DDS source timestamps).
 The recorder tells the plant how far it got (/recorder/progress: the latest tick it
 holds on every plant and PID topic), so in lock-step the plant never outruns it by
 more than the topics' history. On SIGINT/SIGTERM it takes what is still arriving
-(until the topics are quiet) and finalises the bag.
+(until the topics are quiet, at most DRAIN_LIMIT) and finalises the bag. A chunk is
+closed and handed to the OS at least every `chunk_period`, so after a SIGKILL the
+bag holds everything up to then (`gear-whine bag repair`); a write error (disk full)
+stops the recorder with one line, keeping the closed chunks.
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from array import array
@@ -25,7 +29,7 @@ from rclpy.node import Node
 from std_msgs.msg import Int64
 
 from gear_whine_ros.bag.raw_writer import RawBagWriter
-from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.errors import InputFileError, ParameterError
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.parameters import declare_value
 from gear_whine_ros.ros.runtime import qos, run_node
@@ -62,8 +66,16 @@ class RecorderNode(Node):
         output = declare_value(self, "output", "", "bag directory to create (must not exist)")
         if not isinstance(output, str) or not output:
             raise ParameterError("parameter 'output' must name the bag directory to create")
+        self.chunk_period = declare_value(
+            self, "chunk_period", 1.0,
+            "[s] longest time between closed MCAP chunks: what a killed recorder can lose")
+        if not (isinstance(self.chunk_period, float) and math.isfinite(self.chunk_period)
+                and self.chunk_period > 0.0):
+            raise ParameterError(f"parameter 'chunk_period' = {self.chunk_period!r} must be a "
+                                 "finite number of seconds > 0")
         specs = {spec.name: spec for spec in RECORDED}
         self.writer = RawBagWriter(output, tuple(specs.values()))
+        self.chunk_closed_at = time.monotonic()
         self.last: dict[str, int] = {}
         self.encoder_stamps = array("q")
         self.mesh_count = 0
@@ -150,11 +162,21 @@ class RecorderNode(Node):
         return taken
 
     def run(self, spin, stopped) -> int:
-        while not stopped():
-            if not self.take():
-                spin(POLL)  # this node's own events (parameters, clock), or a short wait
-            self.update_progress()
-        self.drain(spin)
+        try:
+            while not stopped():
+                if not self.take():
+                    spin(POLL)  # this node's own events (parameters, clock), or a short wait
+                self.update_progress()
+                if time.monotonic() - self.chunk_closed_at >= self.chunk_period:
+                    self.writer.close_chunk()
+                    self.chunk_closed_at = time.monotonic()
+            self.drain(spin)
+        except OSError as exc:  # disk full, file too large, device gone: keep what is there
+            self.writer.abort()
+            raise InputFileError(
+                f"cannot write bag {self.writer.path}: {exc.strerror or exc}; stopped "
+                "recording, the closed chunks are kept (`gear-whine bag repair "
+                f"{self.writer.path}` finalises them)") from None
         return 0
 
     def drain(self, spin) -> None:

@@ -1,0 +1,158 @@
+"""recorder_node never loses what it wrote: SIGINT gives a complete bag, SIGKILL a bag
+that `bag repair` restores up to the last closed chunk, a full disk a clean stop.
+
+The recorder runs as a process of its own on the test's own ROS domain (set by the
+`context` fixture in the environment); the test publishes to it and stops only that
+process, by its PID.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from geometry_msgs.msg import WrenchStamped
+
+from gear_whine_ros.bag.bag_reader import read_bag
+from gear_whine_ros.bag.mcap_reader import read_mcap
+from gear_whine_ros.bag.repair import repair
+from gear_whine_ros.errors import InputFileError
+from gear_whine_ros.ros import messages
+from gear_whine_ros.ros.runtime import qos
+from gear_whine_ros.topics import DRIVE_TORQUE
+from tests.ros.ros_domain import ros_domain
+
+REPO = Path(__file__).resolve().parents[2]
+DOMAINS = {"test_sigint_gives_a_complete_bag_with_every_message": 185,
+           "test_sigkill_then_repair_recovers_every_closed_chunk": 186,
+           "test_a_full_disk_stops_the_recorder_cleanly_keeping_what_it_wrote": 187}
+TIMEOUT = 30.0
+CHUNK_PERIOD = 0.2  # [s] the recorder's chunk_period here
+PERIOD_NS = 100_000  # stamps of the published messages: 10 kHz
+
+
+@pytest.fixture
+def context(request: pytest.FixtureRequest):
+    # A domain per test: a SIGKILLed recorder stays on its domain's discovery for its
+    # lease time, and a publisher would count it as a subscriber.
+    domain = DOMAINS[request.node.originalname]
+    with ros_domain(domain):
+        import rclpy
+
+        node = rclpy.create_node("recorder_safety_publisher")
+        yield node, node.create_publisher(WrenchStamped, DRIVE_TORQUE.name, qos(DRIVE_TORQUE))
+        node.destroy_node()
+
+
+def _start_recorder(out: Path, limit_bytes: int | None = None) -> subprocess.Popen:
+    """The recorder as a process; `limit_bytes`: its files may not grow beyond that."""
+    # The child sets its own limit before it starts (no preexec_fn: rclpy has threads).
+    start = ("import resource, runpy, sys; "
+             f"resource.setrlimit(resource.RLIMIT_FSIZE, ({limit_bytes}, {limit_bytes})); "
+             "sys.argv[0] = 'recorder_node'; "
+             "runpy.run_module('gear_whine_ros.recorder_node', run_name='__main__')"
+             if limit_bytes else
+             "import runpy; runpy.run_module('gear_whine_ros.recorder_node', "
+             "run_name='__main__')")
+    env = {**os.environ, "ROS_DOMAIN_ID": os.environ.get("ROS_DOMAIN_ID", "188"),
+           "PYTHONPATH": str(REPO),
+           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    return subprocess.Popen(
+        [sys.executable, "-c", start, "--ros-args",
+         "-p", f"output:={out}", "-p", f"chunk_period:={CHUNK_PERIOD}"],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _publish(context, count: int, rate: float = 2000.0, stop_if=None) -> list[float]:
+    """Publish torques with stamps k * PERIOD_NS once the recorder listens; send times."""
+    _, pub = context
+    deadline = time.monotonic() + TIMEOUT
+    while pub.get_subscription_count() == 0:
+        assert time.monotonic() < deadline, "the recorder never subscribed"
+        time.sleep(0.01)
+    sent = []
+    for k in range(1, count + 1):
+        pub.publish(messages.torque(k * PERIOD_NS, float(k)))
+        sent.append(time.monotonic())
+        time.sleep(1.0 / rate)
+        if stop_if is not None and stop_if():
+            break
+    return sent
+
+
+def _stop(proc: subprocess.Popen, sig: int) -> tuple[int, str]:
+    proc.send_signal(sig)  # the process this test started, by its PID
+    try:
+        _, err = proc.communicate(timeout=TIMEOUT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return proc.returncode, err
+
+
+def _stamps(path: Path) -> list[int]:
+    bag = read_bag(path)
+    return bag.time_ns[bag.indices(DRIVE_TORQUE.name)].tolist()
+
+
+def test_sigint_gives_a_complete_bag_with_every_message(context, tmp_path: Path) -> None:
+    out = tmp_path / "bag"
+    rec = _start_recorder(out)
+    _publish(context, 1000)
+    code, err = _stop(rec, signal.SIGINT)
+    assert code == 0, err
+    assert _stamps(out) == [k * PERIOD_NS for k in range(1, 1001)]
+
+
+def test_sigkill_then_repair_recovers_every_closed_chunk(context, tmp_path: Path) -> None:
+    out = tmp_path / "bag"
+    rec = _start_recorder(out)
+    sent = _publish(context, 3000)
+    time.sleep(3 * CHUNK_PERIOD)  # the recorder closes a chunk in this time
+    killed_at = time.monotonic()
+    _stop(rec, signal.SIGKILL)
+    with pytest.raises(InputFileError, match="repair"):
+        read_bag(out)  # unfinished: refused with the way out, not a traceback
+    salvage = read_mcap(out / "bag.mcap", strict=False)
+    result = repair(out)
+    stamps = _stamps(out)
+    print(f"killed: {len(salvage.data)} messages in {len(salvage.chunks)} closed chunks, "
+          f"{len(stamps)} after repair, of {len(sent)} sent")
+    assert result.repaired == ["bag.mcap"]
+    assert len(stamps) == len(salvage.data)  # every message of every closed chunk
+    # All sent more than a chunk period (plus margin) before the kill are in closed chunks.
+    early = sum(1 for t in sent if t < killed_at - 2 * CHUNK_PERIOD - 0.3)
+    assert len(stamps) >= early
+    assert stamps == [k * PERIOD_NS for k in range(1, len(stamps) + 1)]  # a gapless prefix
+    assert (out / "bag.mcap.orig").exists()  # the original is kept
+
+
+def test_a_full_disk_stops_the_recorder_cleanly_keeping_what_it_wrote(context,
+                                                                      tmp_path: Path) -> None:
+    out = tmp_path / "bag"
+    rec = _start_recorder(out, limit_bytes=24_000)  # the file may not grow beyond 24 kB
+    _publish(context, 20000, rate=5000.0, stop_if=lambda: rec.poll() is not None)
+    code, err = _stop(rec, signal.SIGINT)
+    assert code == 2
+    # The limit also keeps Fast DDS from its shared-memory segment (it says so and uses
+    # UDP): only the recorder's own lines are the recorder's report.
+    lines = [line for line in err.splitlines() if line.startswith("recorder_node")]
+    assert len(lines) == 1 and "cannot write bag" in lines[0] and "repair" in lines[0], err
+    assert "Traceback" not in err
+    repair(out)
+    stamps = _stamps(out)
+    assert stamps and stamps == [k * PERIOD_NS for k in range(1, len(stamps) + 1)]
+
+
+def test_an_unwritable_output_is_refused_at_start(tmp_path: Path) -> None:
+    for out in (tmp_path / "no" / "such" / "dir", Path("/proc/gear_whine_bag")):
+        rec = _start_recorder(out)
+        _, err = rec.communicate(timeout=TIMEOUT)
+        assert rec.returncode == 2
+        assert len(err.strip().splitlines()) == 1 and "bag" in err, err
