@@ -22,6 +22,7 @@ from scipy import signal
 
 from gear_whine_ros.bag.rig_bag import read_rig_bag
 from gear_whine_ros.errors import InputFileError
+from gear_whine_ros.topics import TOPICS_BY_NAME
 
 # The signals of the paper's Figs. 7-10, by topic and field: (label, topic, field, unit).
 SIGNALS = (
@@ -63,9 +64,16 @@ def load(path: str | Path, teeth_gear: int = 70) -> BagData:
     data = read_rig_bag(path)
     need = {"/rig/encoder", "/rig/mesh", "/drive/steady_torque", "/drive/torque_ripple",
             *(topic for _, topic, _, _ in SIGNALS)}
+    if not data:
+        raise InputFileError(f"bag {path}: empty (no topics)")
     missing = sorted(need - set(data))
     if missing:
         raise InputFileError(f"bag {path}: missing topic(s) {', '.join(missing)}")
+    for topic in sorted(need):
+        expected = TOPICS_BY_NAME[topic].msgtype
+        if data[topic]["msgtype"] != expected:
+            raise InputFileError(f"bag {path}: {topic} is {data[topic]['msgtype']}, "
+                                 f"not {expected}")
     encoder = data["/rig/encoder"]
     n = len(encoder["time_ns"])
     if n < 100:
@@ -73,7 +81,7 @@ def load(path: str | Path, teeth_gear: int = 70) -> BagData:
     time = encoder["time_ns"] / 1e9
     signals = {}
     for label, topic, field, _ in SIGNALS:
-        values = data[topic][field]
+        values = data[topic].get(field, np.zeros(0))  # absent: the topic has no messages
         if len(values) != n:
             raise InputFileError(f"bag {path}: {topic} has {len(values)} messages, "
                                  f"the encoder {n}")

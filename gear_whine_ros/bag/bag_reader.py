@@ -101,20 +101,28 @@ def bag_files(path: Path, strict: bool = True) -> tuple[list[Path], dict | None]
     return files, info
 
 
-def _check_counts(path: Path, info: dict, topics: dict[str, TopicInfo]) -> None:
+def _check_metadata(path: Path, info: dict, topics: dict[str, TopicInfo], total: int) -> None:
+    """metadata.yaml must describe the files: counts and types per topic, the total."""
+    where = path / METADATA
     listed = info.get("topics_with_message_count")
     if not isinstance(listed, list):
-        return
+        raise InputFileError(f"{where}: no topics_with_message_count list")
     for entry in listed:
         try:
-            name, count = entry["topic_metadata"]["name"], int(entry["message_count"])
+            meta = entry["topic_metadata"]
+            name, msgtype, count = meta["name"], meta["type"], int(entry["message_count"])
         except (TypeError, KeyError, ValueError):
-            raise InputFileError(f"{path / METADATA}: malformed topics_with_message_count") \
-                from None
+            raise InputFileError(f"{where}: malformed topics_with_message_count") from None
         held = topics[name].count if name in topics else 0
         if held != count:
-            raise InputFileError(f"{path / METADATA} lists {count} messages on {name}, "
-                                 f"the bag holds {held}")
+            raise InputFileError(f"{where} lists {count} messages on {name}, the bag holds "
+                                 f"{held}")
+        if name in topics and msgtype != topics[name].msgtype:
+            raise InputFileError(f"{where} lists {name} as {msgtype}, the bag holds "
+                                 f"{topics[name].msgtype}")
+    if info.get("message_count", total) != total:
+        raise InputFileError(f"{where} lists {info.get('message_count')} messages, the bag "
+                             f"holds {total}")
 
 
 def read_bag(path: str | Path, strict: bool = True) -> Bag:
@@ -159,7 +167,7 @@ def read_bag(path: str | Path, strict: bool = True) -> Bag:
         topics[name] = TopicInfo(t.name, t.msgtype, t.message_encoding, t.offered_qos,
                                  int(counts[i]))
     if strict and info is not None:
-        _check_counts(path, info, topics)
+        _check_metadata(path, info, topics, len(time_ns))
     order = np.argsort(time_ns, kind="stable")
     if np.any(order != np.arange(len(order))):
         topic_of, time_ns = topic_of[order], time_ns[order]
