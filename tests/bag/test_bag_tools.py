@@ -1,0 +1,167 @@
+"""bag_reader, bag info and bag repair on this project's bags and on bags of other
+writers (mcap_ros2 with LZ4 and without chunks, rosbags' own writer), checked
+against independent readers (the mcap library, rosbags)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap.writer import CompressionType
+from mcap_ros2.writer import Writer as McapRos2Writer
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from gear_whine_ros.bag.bag_info import info
+from gear_whine_ros.bag.bag_reader import read_bag
+from gear_whine_ros.bag.mcap_reader import read_mcap
+from gear_whine_ros.bag.repair import repair
+from gear_whine_ros.bag.rig_bag import TYPESTORE, read_rig_bag
+from gear_whine_ros.errors import InputFileError
+from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.simulate import simulate
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("tools") / "rig"
+    simulate(RigParameters(), 0.15, out=path, progress=False)
+    return path
+
+
+def _independent_count(mcap: Path) -> tuple[int, int]:
+    """Messages as the mcap library (CRCs validated) and rosbags count them."""
+    with mcap.open("rb") as f:
+        n_mcap = sum(1 for _ in make_reader(f, validate_crcs=True).iter_messages())
+    with AnyReader([mcap.parent], default_typestore=TYPESTORE) as reader:
+        n_rosbags = sum(1 for _ in reader.messages())
+    return n_mcap, n_rosbags
+
+
+def test_written_bags_carry_crcs_that_an_independent_reader_validates(bag: Path) -> None:
+    m = read_mcap(bag / "rig.mcap")
+    assert m.finished and len(m.chunks) >= 2
+    assert _independent_count(bag / "rig.mcap") == (len(m.data), len(m.data))
+
+
+def test_bag_info_lists_duration_topics_and_counts(bag: Path) -> None:
+    text, complete = info(bag)
+    assert complete
+    assert "Duration:          0.149900000s" in text
+    assert "Messages:          13500" in text
+    assert "Topic: /rig/encoder" in text and "Count: 1500" in text
+    assert "Type: sensor_msgs/msg/JointState" in text
+
+
+@pytest.mark.parametrize("keep", [0.35, 0.7, 0.999])
+def test_repair_of_a_cut_bag_keeps_every_complete_chunk(bag: Path, tmp_path: Path,
+                                                        keep: float) -> None:
+    cut = tmp_path / "cut"
+    shutil.copytree(bag, cut)
+    (cut / "metadata.yaml").unlink()  # a killed recorder leaves none
+    data = (bag / "rig.mcap").read_bytes()
+    (cut / "rig.mcap").write_bytes(data[: int(len(data) * keep)])
+    salvage = read_mcap(cut / "rig.mcap", strict=False)
+    text, complete = info(cut)
+    assert not complete and "INCOMPLETE" in text and "bag repair" in text
+    with pytest.raises(InputFileError, match="repair"):
+        read_rig_bag(cut)
+    result = repair(cut)
+    assert result.messages == len(salvage.data) > 0
+    repaired = read_bag(cut)  # strict now: summary, CRCs and metadata.yaml all agree
+    assert len(repaired.data) == len(salvage.data)
+    assert _independent_count(cut / "rig.mcap") == (len(salvage.data), len(salvage.data))
+    original = read_bag(bag)
+    for topic in repaired.topics:  # a prefix of the original, message for message
+        got, want = repaired.indices(topic), original.indices(topic)[: len(repaired.indices(topic))]
+        assert [repaired.data[i] for i in got] == [original.data[i] for i in want]
+    assert repair(cut).repaired == []  # a second repair has nothing to do
+
+
+def test_repair_refuses_what_holds_nothing(tmp_path: Path, bag: Path) -> None:
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "empty.mcap").write_bytes((bag / "rig.mcap").read_bytes()[:30])
+    with pytest.raises(InputFileError, match="nothing to recover"):
+        repair(empty)
+    with pytest.raises(InputFileError, match="not found"):
+        repair(tmp_path / "absent")
+
+
+def test_bags_of_other_writers_read_the_same(tmp_path: Path) -> None:
+    times = [1_000_000_000 + 10_000_000 * k for k in range(40)]
+    expected = [TYPESTORE.serialize_cdr(TYPESTORE.types["std_msgs/msg/String"](data=f"m{k}"),
+                                        "std_msgs/msg/String") for k in range(40)]
+    for compression, chunked in ((CompressionType.LZ4, True), (CompressionType.NONE, False)):
+        path = tmp_path / f"mcap_ros2_{compression.name}.mcap"
+        with path.open("wb") as f:
+            w = McapRos2Writer(f, compression=compression, chunk_size=1 if chunked else 2**30)
+            schema = w.register_msgdef("std_msgs/msg/String", "string data")
+            for k, t in enumerate(times):
+                w.write_message("/chatter", schema, {"data": f"m{k}"}, log_time=t)
+            w.finish()
+        b = read_bag(path)
+        assert b.time_ns.tolist() == times and b.data == expected
+    rosbags_dir = tmp_path / "rosbags_plain"
+    with Writer(rosbags_dir, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/chatter", "std_msgs/msg/String", typestore=TYPESTORE)
+        for t, raw in zip(times, expected, strict=True):
+            w.write(conn, t, raw)
+    b = read_bag(rosbags_dir)  # no CRCs from this writer: 0 means "not computed"
+    assert b.time_ns.tolist() == times and b.data == expected
+    assert b.topics["/chatter"].msgtype == "std_msgs/msg/String"
+
+
+def test_a_sqlite_bag_and_an_edited_metadata_are_refused(bag: Path, tmp_path: Path) -> None:
+    edited = tmp_path / "edited"
+    shutil.copytree(bag, edited)
+    text = (edited / "metadata.yaml").read_text()
+    (edited / "metadata.yaml").write_text(text.replace("message_count: 1500", "message_count: 1499",
+                                                       1))
+    with pytest.raises(InputFileError, match="lists 1499 messages"):
+        read_bag(edited)
+    (edited / "metadata.yaml").write_text(text.replace("storage_identifier: mcap",
+                                                       "storage_identifier: sqlite3"))
+    with pytest.raises(InputFileError, match="only mcap"):
+        read_bag(edited)
+
+
+def test_wrong_types_missing_topics_and_empty_bags_are_one_line_errors(tmp_path: Path) -> None:
+    wrong = tmp_path / "wrong"
+    with Writer(wrong, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/rig/encoder", "std_msgs/msg/String", typestore=TYPESTORE)
+        w.write(conn, 1, TYPESTORE.serialize_cdr(TYPESTORE.types["std_msgs/msg/String"](data="x"),
+                                                 "std_msgs/msg/String"))
+    empty = tmp_path / "empty"
+    with Writer(empty, version=9, storage_plugin=StoragePlugin.MCAP):
+        pass
+    for path, message in ((wrong, "missing topic"), (empty, "empty")):
+        run = subprocess.run([sys.executable, "-m", "gear_whine_ros", "analyze", str(path)],
+                             capture_output=True, text=True, timeout=120, check=False)
+        assert run.returncode == 2
+        assert len(run.stderr.strip().splitlines()) == 1 and message in run.stderr, run.stderr
+
+
+def test_bag_info_and_repair_commands(bag: Path, tmp_path: Path) -> None:
+    cut = tmp_path / "cut"
+    shutil.copytree(bag, cut)
+    data = (cut / "rig.mcap").read_bytes()
+    (cut / "rig.mcap").write_bytes(data[: len(data) * 2 // 3])
+
+    def gear_whine(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "gear_whine_ros", *args],
+                              capture_output=True, text=True, timeout=120, check=False)
+
+    assert gear_whine("bag", "info", str(cut)).returncode == 1
+    fixed = gear_whine("bag", "repair", str(cut))
+    assert fixed.returncode == 0 and "repaired rig.mcap" in fixed.stdout
+    after = gear_whine("bag", "info", str(cut))
+    assert after.returncode == 0 and "State:             complete" in after.stdout
+    counts = np.array([int(line.split("Count: ")[1].split(" ")[0])
+                       for line in after.stdout.splitlines() if "Count:" in line])
+    assert len(counts) == 9 and np.all(counts == counts[0]) and counts[0] > 0
