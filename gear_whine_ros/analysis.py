@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import signal
 
 from gear_whine_ros.bag.rig_bag import read_rig_bag
 from gear_whine_ros.errors import InputFileError
@@ -233,6 +232,8 @@ def analyse(d: BagData, start: float | None = None, end: float | None = None) ->
 def psd(x: np.ndarray, rate: float, resolution: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
     """Welch PSD [unit^2/Hz] with Hann segments of 1/resolution s, 50 % overlap."""
     nperseg = min(len(x), round(rate / resolution))
+    from scipy import signal  # 0.7 s to import: only where a PSD is drawn
+
     return signal.welch(x, fs=rate, window="hann", nperseg=nperseg, noverlap=nperseg // 2)
 
 
