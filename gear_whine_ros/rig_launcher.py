@@ -72,11 +72,14 @@ class RigRun:
         return self.out / "bag"
 
 
-def _overrides(out: Path, mode: str, duration: float, rate: float | None) -> dict:
+def _overrides(out: Path, mode: str, duration: float, rate: float | None,
+               foxglove: int | None = None) -> dict:
     plant = {"mode": mode, "duration": float(duration),
              "summary_file": str((out / "plant_summary.json").resolve())}
     sections = {"plant_node": plant,
                 "recorder_node": {"output": str((out / "bag").resolve())}}
+    if foxglove is not None:
+        sections["foxglove_node"] = {"port": int(foxglove)}
     if rate is not None:  # a node's own section wins over rig.yaml's wildcard
         for name in ("plant_node", "pid_node", "fxlms_node"):
             sections.setdefault(name, {})["sensor_rate"] = float(rate)
@@ -150,9 +153,17 @@ def _environment(domain_id: int | None) -> dict[str, str]:
 
 
 def prepare(controller: str, duration: float, out: Path, mode: str = "lockstep",
-            rate: float | None = None, params: Path | None = None
-            ) -> tuple[list[Path], GraphSetup]:
-    """Check everything and write overrides.yaml; nothing is started yet."""
+            rate: float | None = None, params: Path | None = None,
+            foxglove: int | None = None) -> tuple[list[Path], GraphSetup]:
+    """Check everything and write overrides.yaml; nothing is started yet.
+
+    foxglove: the live view's port (None: no live view); one in use is refused here,
+    not after a run has started without its view.
+    """
+    if foxglove is not None:
+        from gear_whine_ros.foxglove_bridge import check_port_free  # loads the Foxglove SDK
+
+        check_port_free(foxglove)
     if not duration > 0:
         raise ParameterError(f"--duration {duration!r} must be > 0 s")
     out = Path(out)
@@ -163,7 +174,7 @@ def prepare(controller: str, duration: float, out: Path, mode: str = "lockstep",
     files = list(parameter_files(controller))
     if params is not None:
         files.append(Path(params))
-    overrides = _overrides(out, mode, duration, rate)
+    overrides = _overrides(out, mode, duration, rate, foxglove)
     out.mkdir()
     (out / "logs").mkdir()
     override_file = out / "overrides.yaml"
@@ -182,10 +193,14 @@ def prepare(controller: str, duration: float, out: Path, mode: str = "lockstep",
 
 def run_rig(controller: str, duration: float, out: Path, mode: str = "lockstep",
             rate: float | None = None, params: Path | None = None,
-            domain_id: int | None = None, echo: bool = True) -> RigRun:
-    """Start the graph, wait for the plant to finish, stop the rest; see the module doc."""
+            domain_id: int | None = None, echo: bool = True,
+            foxglove: int | None = None) -> RigRun:
+    """Start the graph, wait for the plant to finish, stop the rest; see the module doc.
+
+    foxglove: a port to run the live view (foxglove_node) on as well; None: without.
+    """
     out = Path(out)
-    files, setup = prepare(controller, duration, out, mode, rate, params)
+    files, setup = prepare(controller, duration, out, mode, rate, params, foxglove)
     env = _environment(domain_id)
     run = RigRun(out, controller, setup)
     slowest = SLOWEST_LOCKSTEP if mode == "lockstep" else 0.5
@@ -193,7 +208,7 @@ def run_rig(controller: str, duration: float, out: Path, mode: str = "lockstep",
     started: list[NodeProcess] = []
     start = time.monotonic()
     try:
-        for spec in nodes(controller):
+        for spec in nodes(controller, foxglove=foxglove is not None):
             started.append(_start(spec, files, env, out / "logs", echo))
         plant = started[-1]
         while plant.process.poll() is None:

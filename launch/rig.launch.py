@@ -11,7 +11,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from gear_whine_ros.graph import PLANT, RECORDER, nodes, parameter_files
+from gear_whine_ros.graph import FOXGLOVE, PLANT, RECORDER, nodes, parameter_files
 from launch import LaunchDescription
 
 
@@ -25,9 +25,12 @@ def _graph(context):
                        "duration": float(LaunchConfiguration("duration").perform(context))},
         RECORDER.name: {"output": str(out / "bag")},
     }
+    port = LaunchConfiguration("foxglove").perform(context)
+    if port:
+        overrides[FOXGLOVE.name] = {"port": int(port)}
     return [Node(package="gear_whine_ros", executable=spec.name, name=spec.name,
                  output="screen", parameters=[*files, overrides.get(spec.name, {})])
-            for spec in nodes(controller)]
+            for spec in nodes(controller, foxglove=bool(port))]
 
 
 def generate_launch_description():
@@ -40,5 +43,8 @@ def generate_launch_description():
                               description="lockstep or realtime"),
         DeclareLaunchArgument("out", default_value="rig_run",
                               description="run directory: the bag goes to OUT/bag"),
+        DeclareLaunchArgument("foxglove", default_value="",
+                              description="port of the Foxglove live view on 127.0.0.1 "
+                                          "(empty: no live view)"),
         OpaqueFunction(function=_graph),
     ])

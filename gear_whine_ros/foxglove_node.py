@@ -1,0 +1,95 @@
+"""foxglove_node: the rig topics live in Foxglove, a thin node on `foxglove_bridge`.
+
+Subscribes to every rig topic (topics.TOPICS) serialized (`raw=True`) and hands the
+bytes, unchanged, to a Foxglove WebSocket server on 127.0.0.1:`port` (Foxglove: Open
+connection, Foxglove WebSocket, ws://127.0.0.1:8765; layout config/foxglove_layout.json).
+
+Rate: the rig publishes ten topics at the tick rate (10 kHz), 100k messages a second.
+A live view needs none of that: a plot shows a few hundred points per second per
+series, and the browser would fall behind and drop data itself. So each topic is
+forwarded at `max_rate` messages per second of wall time at most (default 200), and
+what is beyond it is dropped before Python sees it: the subscriptions are best effort
+with a history of one message (DDS keeps only the newest, without acknowledgements or
+resends, so the view never slows or back-pressures the rig's reliable topics), and
+the node takes that newest message of each topic once every 1/max_rate s. The view
+of a 10 kHz signal is therefore sampled at max_rate: trends (speed, torque, TE and
+force levels, the FxLMS weights converging), not waveforms or spectra; the recorded
+bag has every tick for those.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from gear_whine_ros.foxglove_bridge import FoxgloveBridge, FoxgloveOptions
+from gear_whine_ros.ros import messages
+from gear_whine_ros.ros.parameters import declare
+from gear_whine_ros.ros.runtime import SPIN_STEP, run_node
+from gear_whine_ros.topics import TOPICS
+
+# Newest message only, no resends: the view samples, it never holds the rig back.
+LIVE_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
+                      history=HistoryPolicy.KEEP_LAST, depth=1,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+class FoxgloveNode(Node):
+    """Samples the rig topics at max_rate and forwards them to Foxglove."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("foxglove_node", **kwargs)
+        self.options = declare(self, FoxgloveOptions)
+        self.bridge = FoxgloveBridge(self.options.port)
+        # Like the recorder's taps: a node no executor spins; the loop takes the newest
+        # message of each topic itself, so no callback runs per message.
+        self.taps = rclpy.create_node("foxglove_node_taps", context=self.context,
+                                      use_global_arguments=False,
+                                      start_parameter_services=False)
+        self.live = {spec.name: self.taps.create_subscription(
+                         messages.message_class(spec.msgtype), spec.name, _never_called,
+                         LIVE_QOS, raw=True)
+                     for spec in TOPICS}
+        print(f"foxglove_node: live view on {self.bridge.url} ({len(self.live)} topics, "
+              f"at most {self.options.max_rate:g} messages/s each)", flush=True)
+
+    def take(self) -> int:
+        """Forward the newest message of each topic, if one came; how many were sent."""
+        sent = 0
+        for name, sub in self.live.items():
+            got = sub.handle.take_message(sub.msg_type, True)
+            if got is not None and self.bridge.forward(name, got[0]):
+                sent += 1
+        return sent
+
+    def run(self, spin, stopped) -> int:
+        period = 1.0 / self.options.max_rate
+        while not stopped():
+            start = time.monotonic()
+            self.take()
+            # From this take's start: takes are >= period apart, so <= max_rate per topic.
+            due = start + period
+            while (wait := due - time.monotonic()) > 0 and not stopped():
+                spin(min(wait, SPIN_STEP))  # this node's own events (parameters, clock)
+        return 0
+
+    def destroy_node(self) -> None:
+        self.bridge.close()
+        self.taps.destroy_node()
+        super().destroy_node()
+
+
+def _never_called(_: bytes) -> None:  # the taps node is never spun (FoxgloveNode.take)
+    raise AssertionError("live-view taps are taken, not delivered")
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(FoxgloveNode, "foxglove_node", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
