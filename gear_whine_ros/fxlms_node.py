@@ -7,6 +7,14 @@ driver replaces the emulated motor without touching the algorithm). Before
 `control_start` [s of the stamps' time] the controller answers zero (baseline).
 /fxlms/weights is published after every tick whose index (stamp / period) is a
 multiple of `weights_every`: the ticks the offline runner records weights at.
+
+Observer mode (`observer: true`), against a replayed bag whose plant does not react:
+the recorded error is taken as the disturbance d and the controller adapts on the
+predicted error d + r instead, r being its ripple's effect through its own secondary-
+path table (control/observer.py, the same prediction as `gear-whine whatif`). It still
+publishes /drive/torque_ripple and /fxlms/weights; with a replayed controlled bag the
+recorded ripple's effect stays in d (whatif subtracts it offline), and the replay must
+not publish the recorded /drive/torque_ripple beside this node's.
 """
 
 from __future__ import annotations
@@ -22,6 +30,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
+from gear_whine_ros.control.observer import Observer
 from gear_whine_ros.control.secondary_path import load_secondary_path
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics.parameters import RigParameters
@@ -86,6 +95,9 @@ class FxlmsNode(Node):
                               "the shipped one of the error signal)")
         self.control_start = declare_value(self, "control_start", 0.5, "time of the stamps "
                                            "at which the controller switches on [s]")
+        observer = declare_value(self, "observer", False, "adapt on the predicted error "
+                                 "(recorded error + the table's response to the ripple): "
+                                 "for a replayed bag whose plant does not react")
         self.weights_every = declare_value(self, "weights_every", 10,
                                            "publish /fxlms/weights every N ticks")
         if not (isinstance(self.weights_every, int) and self.weights_every >= 1):
@@ -100,8 +112,10 @@ class FxlmsNode(Node):
         self.controller = FxlmsController(config, path, rig.sensor_period, rig.teeth_gear,
                                           rig.mesh_frequency)
         # Compile (or load) the update before the node appears on the graph (see pid_node).
-        FxlmsController(config, path, rig.sensor_period, rig.teeth_gear,
-                        rig.mesh_frequency).update(0.0, 0.0, 0.0)
+        warm = FxlmsController(config, path, rig.sensor_period, rig.teeth_gear,
+                               rig.mesh_frequency)
+        (Observer(warm) if observer else warm).update(0.0, 0.0, 0.0)
+        self.observer = Observer(self.controller) if observer else None
         self.sink = sink if sink is not None else TopicSink(self)
         self.weights_pub = self.create_publisher(Float64MultiArray, FXLMS_WEIGHTS.name,
                                                  qos(FXLMS_WEIGHTS))
@@ -158,7 +172,10 @@ class FxlmsNode(Node):
         index = round(stamp * 1e-9 / self.period)  # from 1, as the offline runner counts
         self.controller.enabled = index >= self.enable_tick
         before = self.controller.invalid_samples
-        y = self.controller.update(tick.encoder[0], tick.encoder[1], tick.error)
+        if self.observer is not None:
+            y, _ = self.observer.update(tick.encoder[0], tick.encoder[1], tick.error)
+        else:
+            y = self.controller.update(tick.encoder[0], tick.encoder[1], tick.error)
         if self.controller.invalid_samples > before:
             self._report_bad()
         self.sink.send(stamp, y)

@@ -1,0 +1,158 @@
+"""fxlms_node in observer mode, as a process, fed a recorded bag's messages.
+
+The test process publishes the baseline bag's encoder and error messages itself (a
+replay whose plant does not react); the node must answer exactly what `gear-whine
+whatif` computes open loop over the same ticks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import WrenchStamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64MultiArray
+
+from gear_whine_ros import whatif
+from gear_whine_ros.control.fxlms import FxlmsConfig
+from gear_whine_ros.control.secondary_path import load_secondary_path
+from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.fxlms_node import FxlmsNode
+from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.resources import secondary_path_file
+from gear_whine_ros.ros import messages
+from gear_whine_ros.ros.runtime import qos
+from gear_whine_ros.simulate import simulate
+from gear_whine_ros.topics import (
+    ENCODER,
+    FXLMS_WEIGHTS,
+    GEAR_BEARING_IMU,
+    JOINT_NAMES,
+    TORQUE_RIPPLE,
+)
+from tests.ros.ros_domain import ros_domain
+
+DOMAIN_ID = 205
+REPO = Path(__file__).resolve().parents[2]
+SIGNAL = "gear_bearing_loa"
+FIRST, TICKS = 2000, 600  # the ticks replayed: 0.2-0.26 s of the bag
+STARTUP = 60.0  # [s] bound on the node's start (a cold numba cache compiles)
+TIMEOUT = 20.0  # [s] bound on the answers
+CONTROL_START = 0.1  # [s] the node's: the handshake ticks come before, the replay after
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> whatif.Recording:
+    bag = tmp_path_factory.mktemp("observer") / "baseline"
+    simulate(RigParameters(), 0.3, out=bag, progress=False)
+    rec = whatif.read_recording(bag, SIGNAL)
+    ticks = slice(FIRST, FIRST + TICKS)
+    return dataclasses.replace(rec, **{name: getattr(rec, name)[ticks] for name in
+                                       ("time", "theta_gear", "gear_speed", "error", "ripple")})
+
+
+def _start_node() -> subprocess.Popen:
+    env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID),
+           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PYTHONPATH": str(REPO)}
+    return subprocess.Popen(
+        [sys.executable, "-m", "gear_whine_ros.fxlms_node", "--ros-args",
+         "-p", "observer:=true", "-p", f"control_start:={CONTROL_START}"],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """Stop the node this test started, by its PID: SIGINT, then kill."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5.0)
+
+
+def test_observer_node_answers_like_the_whatif(recording: whatif.Recording) -> None:
+    proc = _start_node()
+    ripples: list[WrenchStamped] = []
+    weights: list[Float64MultiArray] = []
+    try:
+        with ros_domain(DOMAIN_ID):
+            probe = Node("observer_probe")
+            enc = probe.create_publisher(JointState, ENCODER.name, qos(ENCODER))
+            imu = probe.create_publisher(Imu, GEAR_BEARING_IMU.name, qos(GEAR_BEARING_IMU))
+            got = probe.create_subscription(WrenchStamped, TORQUE_RIPPLE.name, ripples.append,
+                                            qos(TORQUE_RIPPLE))
+            probe.create_subscription(Float64MultiArray, FXLMS_WEIGHTS.name, weights.append,
+                                      qos(FXLMS_WEIGHTS))
+            ex = SingleThreadedExecutor()
+            ex.add_node(probe)
+            try:
+                deadline = time.monotonic() + STARTUP
+                while (enc.get_subscription_count() == 0 or imu.get_subscription_count() == 0
+                       or got.get_publisher_count() == 0):
+                    ex.spin_once(timeout_sec=0.05)
+                    assert proc.poll() is None, proc.communicate()[1]
+                    assert time.monotonic() < deadline, "fxlms_node never appeared"
+
+                def publish(stamp: int, theta: float, speed: float, error: float) -> None:
+                    joints = JointState(name=list(JOINT_NAMES), position=[0.0, theta, 0.0, 0.0],
+                                        velocity=[0.0, speed, 0.0, 0.0])
+                    joints.header.stamp = messages.stamp(stamp)
+                    acc = Imu()
+                    acc.header.stamp = messages.stamp(stamp)
+                    acc.linear_acceleration.y = error
+                    enc.publish(joints)
+                    imu.publish(acc)
+
+                # Handshake: ticks before control_start until one is answered (both sides
+                # matched); the controller answers them zero and keeps its state.
+                k = 0
+                while not ripples:
+                    k += 1
+                    publish(k * 100_000, 0.0, recording.gear_speed[0], 0.0)
+                    for _ in range(4):
+                        ex.spin_once(timeout_sec=0.05)
+                    assert time.monotonic() < deadline, "fxlms_node never answered"
+                for _ in range(4):  # answers to the handshake still in flight
+                    ex.spin_once(timeout_sec=0.05)
+                ripples.clear()
+                weights.clear()
+                for k in range(TICKS):
+                    publish(round(recording.time[k] * 1e9), recording.theta_gear[k],
+                            recording.gear_speed[k], recording.error[k])
+                    ex.spin_once(timeout_sec=0.0)
+                deadline = time.monotonic() + TIMEOUT
+                while len(ripples) < TICKS or len(weights) < TICKS // 10:
+                    ex.spin_once(timeout_sec=0.05)
+                    assert time.monotonic() < deadline, f"only {len(ripples)} answers"
+            finally:
+                ex.shutdown()
+                probe.destroy_node()
+    finally:
+        _stop(proc)
+    path = load_secondary_path(secondary_path_file(SIGNAL))
+    w = whatif.what_if(recording, FxlmsConfig(), path, control_start=float(recording.time[0]))
+    assert [messages.stamp_ns(r.header.stamp) for r in ripples] == [
+        round(t * 1e9) for t in recording.time]
+    np.testing.assert_allclose([r.wrench.torque.z for r in ripples], w.ripple, rtol=1e-12,
+                               atol=1e-15)
+    assert np.max(np.abs(w.ripple)) > 0.05  # it did adapt
+    last = TICKS - 1 - next(k for k in range(TICKS)
+                            if round(recording.time[TICKS - 1 - k] / recording.period) % 10 == 0)
+    np.testing.assert_allclose(weights[-1].data, w.weights[last], rtol=1e-12)
+
+
+def test_observer_parameter_must_be_a_bool() -> None:
+    with ros_domain(DOMAIN_ID), pytest.raises(ParameterError, match="'observer'"):
+        FxlmsNode(parameter_overrides=[Parameter("observer", value=3)])
