@@ -31,6 +31,8 @@ setup(
             "pid_node = gear_whine_ros.pid_node:main",
             "fxlms_node = gear_whine_ros.fxlms_node:main",
             "recorder_node = gear_whine_ros.recorder_node:main",
+            "replay_node = gear_whine_ros.replay_node:main",
+            "foxglove_node = gear_whine_ros.foxglove_node:main",
         ],
     },
 )

@@ -20,7 +20,7 @@ plant_node:
     mode: lockstep             # lockstep | realtime
     duration: 0.0              # [s] simulated, then the plant stops (0: until stopped)
     recorder: true             # wait for recorder_node at start and never outrun it
-    command_timeout: 2.0       # [s] wall: lockstep wait for a tick's commands
+    command_timeout: 5.0       # [s] wall: lockstep wait for a tick's commands (> DDS repair, 3 s)
     startup_timeout: 30.0      # [s] wall: wait for the other nodes to appear
     clock_rate: 1000.0         # [Hz] /clock messages per simulated second
     recorder_window: 500       # [ticks] lockstep lead over the recorder, at most

@@ -15,7 +15,7 @@ import sys
 import warnings
 from collections.abc import Sequence
 
-from gear_whine_ros import __version__
+from gear_whine_ros import __version__, cli_bags
 from gear_whine_ros.errors import GearWhineError
 
 EXIT_USAGE = 2
@@ -44,6 +44,33 @@ def _table_points(text: str) -> int:
     return value
 
 
+def _port(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"{value} is outside the allowed range [0, 65535]")
+    return value
+
+
+def _fxlms_arguments(p: argparse.ArgumentParser) -> None:
+    """The FxLMS options of simulate and whatif (read back by _fxlms_options)."""
+    p.add_argument("--error-signal", choices=ERROR_SIGNAL_CHOICES,
+                   help="override the controller's error signal (e.g. A with "
+                        "gear_angular_velocity, the paper's text)")
+    p.add_argument("--secondary-path", metavar="FILE",
+                   help="secondary-path table (default: the shipped one of the error signal)")
+    p.add_argument("--step-size", type=_positive_float, metavar="KAPPA",
+                   help="FxLMS step size [1/s] (time constant 2/kappa; default 20)")
+    p.add_argument("--harmonics", type=int, nargs="+", metavar="H",
+                   help="mesh orders to control (default 1 2 3)")
+    p.add_argument("--leakage", type=float, metavar="LAMBDA",
+                   help="FxLMS weight leakage [1/s] (default 0)")
+    p.add_argument("--output-limit", type=_positive_float, metavar="NM",
+                   help="limit of the torque ripple [N m] (default 20)")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="gear-whine",
@@ -68,19 +95,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--controller", choices=("none", "A", "B", "C"), default="none",
                      help="FxLMS torque-ripple controller: A gear angular vibration, B "
                           "drive-shaft LOA acceleration, C pinion angular acceleration")
-    sim.add_argument("--error-signal", choices=ERROR_SIGNAL_CHOICES,
-                     help="override the controller's error signal (e.g. A with "
-                          "gear_angular_velocity, the paper's text)")
-    sim.add_argument("--secondary-path", metavar="FILE",
-                     help="secondary-path table (default: the shipped one of the error signal)")
-    sim.add_argument("--step-size", type=_positive_float, metavar="KAPPA",
-                     help="FxLMS step size [1/s] (time constant 2/kappa; default 20)")
-    sim.add_argument("--harmonics", type=int, nargs="+", metavar="H",
-                     help="mesh orders to control (default 1 2 3)")
-    sim.add_argument("--leakage", type=float, metavar="LAMBDA",
-                     help="FxLMS weight leakage [1/s] (default 0)")
-    sim.add_argument("--output-limit", type=_positive_float, metavar="NM",
-                     help="limit of the torque ripple [N m] (default 20)")
+    _fxlms_arguments(sim)
     sim.add_argument("--control-start", type=float, default=0.5, metavar="S",
                      help="baseline warm-up before the controller switches on [s]")
 
@@ -118,6 +133,10 @@ def _parser() -> argparse.ArgumentParser:
                      help="ROS_DOMAIN_ID of the graph, 0-232 (default: the environment's, "
                           "else 0)")
     rig.add_argument("--quiet", action="store_true", help="no live node output")
+    rig.add_argument("--foxglove", type=_port, nargs="?", const=8765, metavar="PORT",
+                     help="also start the Foxglove live view (foxglove_node) on "
+                          "ws://127.0.0.1:PORT (default 8765; 0: any free port); layout "
+                          "config/foxglove_layout.json")
 
     ident = sub.add_parser("identify", help="identify secondary-path tables (chirp, H1)",
                            description="Identify S(f) from the torque-ripple command to "
@@ -136,6 +155,26 @@ def _parser() -> argparse.ArgumentParser:
     stiff.add_argument("--points", type=_table_points, default=720,
                        help="rows over one mesh period (8 to 1000000, default 720)")
     stiff.add_argument("--config", metavar="FILE")
+
+    what = sub.add_parser("whatif", help="the FxLMS run open loop over a recorded bag",
+                          description="Run the FxLMS open loop over a bag's encoder and error "
+                                      "signal with other settings: the recorded plant does "
+                                      "not react, the controller's own secondary-path model "
+                                      "predicts its ripple's effect. Prints the predicted "
+                                      "attenuation and convergence per order.")
+    what.add_argument("bag", help="rosbag2 directory (MCAP)")
+    what.add_argument("--controller", choices=("A", "B", "C"), default="B",
+                      help="the controller whose error signal is used (default B)")
+    _fxlms_arguments(what)
+    what.add_argument("--control-start", type=float, metavar="S",
+                      help="when the controller switches on [s] (default: the recorded "
+                           "controller's, else 0.5)")
+    what.add_argument("--start", type=float, metavar="S", help="analysis window start [s]")
+    what.add_argument("--end", type=float, metavar="S", help="analysis window end [s]")
+    what.add_argument("--out", metavar="DIR", help="write the figure DIR/whatif.png")
+    what.add_argument("--config", metavar="FILE",
+                      help="the run's parameter file (for teeth_gear; default the paper's)")
+    cli_bags.add_parsers(sub)
     return parser
 
 
@@ -144,6 +183,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always")
+            # Libraries' own deprecations (rclpy's imports) are not the user's business.
+            warnings.simplefilter("ignore", DeprecationWarning)
             warnings.showwarning = _one_line_warning
             return _dispatch(args)
     except GearWhineError as exc:
@@ -171,7 +212,8 @@ def _params(args: argparse.Namespace) -> int:
 def _dispatch(args: argparse.Namespace) -> int:
     commands = {"simulate": _simulate, "params": _params, "stiffness": _stiffness,
                 "identify": _identify, "analyze": _analyze, "reproduce": _reproduce,
-                "rig": _rig}
+                "rig": _rig, "whatif": _whatif}
+    commands.update(cli_bags.COMMANDS)
     return commands[args.command](args)  # argparse only lets known commands through
 
 
@@ -234,33 +276,65 @@ def _control(args: argparse.Namespace, params):
         return None
     from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
     from gear_whine_ros.control.secondary_path import load_secondary_path
-    from gear_whine_ros.identification import operating_point_of
+    from gear_whine_ros.identification import OPERATING_POINT
     from gear_whine_ros.resources import secondary_path_file
     from gear_whine_ros.simulate import Control
 
     signal = args.error_signal or CONTROLLERS[args.controller]
     table = args.secondary_path or str(secondary_path_file(signal))
     path = load_secondary_path(table)
-    recorded = operating_point_of(table)
-    differs = [f"{k} {v:g} (run: {getattr(params, k):g})" for k, v in recorded.items()
-               if abs(getattr(params, k) - v) > 1e-9 * max(abs(v), 1.0)]
-    if differs:
-        warnings.warn(f"secondary path {table} was identified at another operating point: "
-                      f"{'; '.join(differs)}; identify one for this run (gear-whine identify)",
-                      stacklevel=2)
-    options = {"error_signal": signal}
-    if args.step_size is not None:
-        options["step_size"] = args.step_size
-    if args.harmonics is not None:
-        options["harmonics"] = tuple(args.harmonics)
-    if args.leakage is not None:
-        options["leakage"] = args.leakage
-    if args.output_limit is not None:
-        options["output_limit"] = args.output_limit
+    _warn_operating_point(table, {k: getattr(params, k) for k in OPERATING_POINT})
     if not 0.0 <= args.control_start < args.duration:
         raise GearWhineError(f"--control-start {args.control_start!r} must be in [0, "
                              f"{args.duration:g}) s (the run's duration)")
-    return Control(FxlmsConfig(**options), path, start_time=args.control_start)
+    return Control(FxlmsConfig(error_signal=signal, **_fxlms_options(args)), path,
+                   start_time=args.control_start)
+
+
+def _fxlms_options(args: argparse.Namespace) -> dict:
+    """The FxlmsConfig fields the options of _fxlms_arguments set (the rest: defaults)."""
+    options = {"step_size": args.step_size, "leakage": args.leakage,
+               "output_limit": args.output_limit,
+               "harmonics": None if args.harmonics is None else tuple(args.harmonics)}
+    return {name: value for name, value in options.items() if value is not None}
+
+
+def _warn_operating_point(table: str, run: dict[str, float], tolerance: float = 1e-9) -> None:
+    """Warn if the table's header names another operating point than the run's."""
+    from gear_whine_ros.identification import operating_point_of
+
+    recorded = operating_point_of(table)
+    differs = [f"{k} {v:g} (run: {run[k]:g})" for k, v in recorded.items()
+               if k in run and abs(run[k] - v) > tolerance * max(abs(v), 1.0)]
+    if differs:
+        warnings.warn(f"secondary path {table} was identified at another operating point: "
+                      f"{'; '.join(differs)}; identify one for this run (gear-whine identify)",
+                      stacklevel=3)
+
+
+def _whatif(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
+    from gear_whine_ros.control.secondary_path import load_secondary_path
+    from gear_whine_ros.resources import secondary_path_file
+    from gear_whine_ros.whatif import read_recording, what_if
+    from gear_whine_ros.whatif_report import figure, format_table
+
+    params, _ = _load(args.config, {})
+    signal = args.error_signal or CONTROLLERS[args.controller]
+    config = FxlmsConfig(error_signal=signal, **_fxlms_options(args))  # refused before reading
+    table = args.secondary_path or str(secondary_path_file(signal))
+    path = load_secondary_path(table)
+    recording = read_recording(args.bag, signal, params.teeth_gear)
+    result = what_if(recording, config, path, args.control_start, args.start, args.end)
+    # Measured from the bag, not set: a percent off is the same operating point.
+    _warn_operating_point(table, {"mesh_frequency": result.mesh_frequency,
+                                  "sensor_rate": 1.0 / recording.period}, tolerance=0.01)
+    print(format_table(result, table))
+    if args.out:
+        print(f"figure {figure(result, Path(args.out))}")
+    return 0
 
 
 def _rig(args: argparse.Namespace) -> int:
@@ -273,7 +347,7 @@ def _rig(args: argparse.Namespace) -> int:
         raise GearWhineError(f"--domain-id {args.domain_id}: must be 0-232 (Fast DDS)")
     run = run_rig(args.controller, args.duration, Path(args.out), args.mode, args.rate,
                   Path(args.params) if args.params else None, args.domain_id,
-                  echo=not args.quiet)
+                  echo=not args.quiet, foxglove=args.foxglove)
     failed = {name: code for name, code in run.exit_codes.items() if code not in (0, None)}
     if run.exit_codes.get("plant_node") != 0 or not run.bag.is_dir():
         print(f"rig: the plant stopped with exit code {run.exit_codes.get('plant_node')}; "

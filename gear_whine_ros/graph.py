@@ -38,20 +38,30 @@ def _names(*classes: type) -> frozenset[str]:
     return frozenset(f.name for cls in classes for f in dataclasses.fields(cls))
 
 
-FXLMS_NODE_OPTIONS = frozenset({"secondary_path", "control_start", "weights_every"})
-RECORDER = NodeSpec("recorder_node", "gear_whine_ros.recorder_node", frozenset({"output"}))
+FXLMS_NODE_OPTIONS = frozenset({"secondary_path", "control_start", "weights_every", "observer"})
+RECORDER = NodeSpec("recorder_node", "gear_whine_ros.recorder_node",
+                    frozenset({"output", "chunk_period"}))
 PID = NodeSpec("pid_node", "gear_whine_ros.pid_node", _names(RigParameters, PidGains))
 FXLMS = NodeSpec("fxlms_node", "gear_whine_ros.fxlms_node",
                  _names(RigParameters, FxlmsConfig) | FXLMS_NODE_OPTIONS)
 PLANT = NodeSpec("plant_node", "gear_whine_ros.plant_node", _names(RigParameters, PlantOptions))
-ALL_NODES = (RECORDER, PID, FXLMS, PLANT)
+# The optional live view; its parameters are foxglove_bridge.FoxgloveOptions' fields,
+# spelled out so that reading the graph does not load the Foxglove SDK.
+FOXGLOVE = NodeSpec("foxglove_node", "gear_whine_ros.foxglove_node",
+                    frozenset({"port", "max_rate"}))
+ALL_NODES = (RECORDER, PID, FXLMS, PLANT, FOXGLOVE)
 NODE_NAMES = tuple(n.name for n in ALL_NODES)
 
 
-def nodes(controller: str) -> tuple[NodeSpec, ...]:
-    """The nodes of a controller setup, in start order (the plant last: it waits for all)."""
+def nodes(controller: str, foxglove: bool = False) -> tuple[NodeSpec, ...]:
+    """The nodes of a controller setup, in start order (the plant last: it waits for all).
+
+    foxglove: add the live view (foxglove_node), started before the plant so that it
+    sees the run from its first tick.
+    """
     _check_setup(controller)
-    return (RECORDER, PID, *((FXLMS,) if controller != "none" else ()), PLANT)
+    return (RECORDER, PID, *((FXLMS,) if controller != "none" else ()),
+            *((FOXGLOVE,) if foxglove else ()), PLANT)
 
 
 def parameter_files(controller: str, directory: Path | None = None) -> tuple[Path, ...]:

@@ -33,9 +33,12 @@ class PlantOptions:
     recorder: bool = _spec(True, "-", "a recorder_node records the run: the plant waits for "
                            "it at start, never leads it by more than recorder_window ticks "
                            "in lockstep and lets it catch up before exiting", "chosen")
-    command_timeout: float = _spec(2.0, "s", "lockstep: wall-clock wait for a tick's "
-                                   "commands; then the PID's silence is an error and the "
-                                   "FxLMS is dropped (its ripple fades out)", "chosen",
+    command_timeout: float = _spec(5.0, "s", "lockstep: wall-clock wait for a tick's "
+                                   "commands (and for the recorder); then the PID's silence "
+                                   "is an error and the FxLMS is dropped (its ripple fades "
+                                   "out). Longer than a reliable DDS repair: Fast DDS resends "
+                                   "a lost sample after its writer's heartbeat, 3 s by "
+                                   "default", "chosen",
                                    low=0.0, low_open=True, high=600.0)
     startup_timeout: float = _spec(30.0, "s", "wall-clock wait for the controllers and the "
                                    "recorder to appear on the graph", "chosen", low=0.0,

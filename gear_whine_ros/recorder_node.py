@@ -164,12 +164,17 @@ class RecorderNode(Node):
     def run(self, spin, stopped) -> int:
         try:
             while not stopped():
-                if not self.take():
-                    spin(POLL)  # this node's own events (parameters, clock), or a short wait
-                self.update_progress()
+                if self.take():
+                    self.update_progress()
+                    continue
+                # Nothing waiting: the time to close a chunk (compressing it takes ms,
+                # and messages arriving meanwhile queue in DDS, which drops beyond its
+                # buffers and resends only after a heartbeat).
                 if time.monotonic() - self.chunk_closed_at >= self.chunk_period:
                     self.writer.close_chunk()
                     self.chunk_closed_at = time.monotonic()
+                spin(POLL)  # this node's own events (parameters, clock), or a short wait
+                self.update_progress()
             self.drain(spin)
         except OSError as exc:  # disk full, file too large, device gone: keep what is there
             self.writer.abort()

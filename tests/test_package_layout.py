@@ -277,6 +277,7 @@ def test_node_executables_installed_and_run(ws: Workspace) -> None:
 
 # -- the nodes: ros2 run gear_whine_ros <node> ---------------------------------------------
 NODE_EXECUTABLES = ("recorder_node", "pid_node", "fxlms_node", "plant_node")  # start order
+TOOL_EXECUTABLES = ("replay_node", "foxglove_node")  # not part of the rig graph
 GRAPH_DOMAIN = 173
 
 
@@ -284,10 +285,20 @@ def test_node_executables_resolve_through_the_ament_index(ws: Workspace) -> None
     code = ("import json; from ament_index_python.packages import get_package_prefix; "
             f"print(json.dumps(get_package_prefix({PACKAGE!r})))")
     prefix = Path(json.loads(_python(code, ws)))
-    for name in NODE_EXECUTABLES:
+    for name in (*NODE_EXECUTABLES, *TOOL_EXECUTABLES):
         exe = prefix / "lib" / PACKAGE / name
         assert exe.is_file() and os.access(exe, os.X_OK), exe
     assert (ws.share / "launch" / "rig.launch.py").is_file()
+
+
+def test_installed_replay_node_runs_and_refuses_a_missing_bag(ws: Workspace,
+                                                              tmp_path: Path) -> None:
+    exe = ws.prefix / "lib" / PACKAGE / "replay_node"
+    result = subprocess.run([str(exe), "--ros-args", "-p", f"bag:={tmp_path / 'absent'}"],
+                            capture_output=True, text=True, timeout=RUN_TIMEOUT, check=False,
+                            env={**os.environ, "ROS_DOMAIN_ID": str(GRAPH_DOMAIN)})
+    assert result.returncode == 2
+    assert result.stderr.strip() == f"replay_node: error: bag not found: {tmp_path / 'absent'}"
 
 
 def test_installed_nodes_run_as_a_graph_with_the_installed_parameter_files(

@@ -84,5 +84,7 @@ def declare(node: Node, cls: type[T], prefix: str = "") -> T:
         if from_mapping is not None:
             return from_mapping(values, origin=f"node {node.get_name()}")
         return cls(**values)
+    except ParameterError:
+        raise  # says which parameter already (and from_mapping names the node)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"node {node.get_name()}: {exc}") from None
