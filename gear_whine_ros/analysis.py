@@ -14,6 +14,7 @@ switched on (the first non-zero torque ripple) and 0.5 s after the start.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -73,6 +74,7 @@ def load(path: str | Path, teeth_gear: int = 70) -> BagData:
         if data[topic]["msgtype"] != expected:
             raise InputFileError(f"bag {path}: {topic} is {data[topic]['msgtype']}, "
                                  f"not {expected}")
+    _cut_at_common_end(data, need, path)
     encoder = data["/rig/encoder"]
     n = len(encoder["time_ns"])
     if n < 100:
@@ -98,6 +100,31 @@ def load(path: str | Path, teeth_gear: int = 70) -> BagData:
                                  f"the encoder {n}")
     return BagData(time, encoder["position"][:, 1], encoder["velocity"][:, 1], signals, mesh,
                    steady, ripple, teeth_gear, rate)
+
+
+def _cut_at_common_end(data: dict, topics: set[str], path: str | Path) -> None:
+    """Cut the per-tick topics at the last tick all of them hold (a recording cut short).
+
+    A recorder killed mid-run (then `bag repair`ed) holds each topic up to a slightly
+    different tick, as it took them in turn; the ticks they all hold are analysable.
+    """
+    ends = [int(data[t]["time_ns"][-1]) for t in topics if len(data[t]["time_ns"])]
+    if not ends or len({int(data[t]["time_ns"][-1]) for t in topics
+                        if len(data[t]["time_ns"])}) == 1:
+        return
+    end = min(ends)
+    for topic in topics:
+        entry = data[topic]
+        keep = int(np.searchsorted(entry["time_ns"], end, side="right"))
+        total = len(entry["time_ns"])
+        for key, value in entry.items():
+            if isinstance(value, np.ndarray) and value.shape[:1] == (total,):
+                entry[key] = value[:keep]
+            elif key == "columns":
+                entry[key] = {name: column[:keep] for name, column in value.items()}
+    warnings.warn(f"bag {path}: its topics end at different ticks (a recording cut short?): "
+                  f"analysed up to {end / 1e9:.4f} s, the last tick all of them hold",
+                  stacklevel=3)
 
 
 def steady_window(d: BagData, start: float | None = None,

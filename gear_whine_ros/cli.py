@@ -16,6 +16,7 @@ import warnings
 from collections.abc import Sequence
 
 from gear_whine_ros import __version__, cli_bags
+from gear_whine_ros.cli_args import int_in, positive_float
 from gear_whine_ros.errors import GearWhineError
 
 EXIT_USAGE = 2
@@ -24,34 +25,8 @@ ERROR_SIGNAL_CHOICES = ("gear_angular_acceleration", "gear_angular_velocity",
                         "gear_bearing_loa", "pinion_angular_acceleration")
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0.0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
-    return value
-
-
-def _table_points(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if not 8 <= value <= 1_000_000:
-        raise argparse.ArgumentTypeError(f"{value} is outside the allowed range [8, 1000000]")
-    return value
-
-
-def _port(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
-    if not 0 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"{value} is outside the allowed range [0, 65535]")
-    return value
+_table_points = int_in(8, 1_000_000)
+_port = int_in(0, 65535, "a port number")
 
 
 def _fxlms_arguments(p: argparse.ArgumentParser) -> None:
@@ -61,13 +36,13 @@ def _fxlms_arguments(p: argparse.ArgumentParser) -> None:
                         "gear_angular_velocity, the paper's text)")
     p.add_argument("--secondary-path", metavar="FILE",
                    help="secondary-path table (default: the shipped one of the error signal)")
-    p.add_argument("--step-size", type=_positive_float, metavar="KAPPA",
+    p.add_argument("--step-size", type=positive_float, metavar="KAPPA",
                    help="FxLMS step size [1/s] (time constant 2/kappa; default 20)")
     p.add_argument("--harmonics", type=int, nargs="+", metavar="H",
                    help="mesh orders to control (default 1 2 3)")
     p.add_argument("--leakage", type=float, metavar="LAMBDA",
                    help="FxLMS weight leakage [1/s] (default 0)")
-    p.add_argument("--output-limit", type=_positive_float, metavar="NM",
+    p.add_argument("--output-limit", type=positive_float, metavar="NM",
                    help="limit of the torque ripple [N m] (default 20)")
 
 
@@ -81,13 +56,13 @@ def _parser() -> argparse.ArgumentParser:
 
     sim = sub.add_parser("simulate", help="plant + PID offline (no DDS), optionally recorded",
                          description="Run the rig (plant + PID speed control) offline.")
-    sim.add_argument("--duration", type=_positive_float, required=True,
+    sim.add_argument("--duration", type=positive_float, required=True,
                      help="simulated time [s]")
     sim.add_argument("--out", metavar="DIR",
                      help="write a rosbag2 (MCAP) bag directory here (must not exist)")
-    sim.add_argument("--dt", type=_positive_float, metavar="DT",
+    sim.add_argument("--dt", type=positive_float, metavar="DT",
                      help="internal RK4 step [s] (default 1/90000; the paper used 1e-6)")
-    sim.add_argument("--rate", type=_positive_float, metavar="HZ",
+    sim.add_argument("--rate", type=positive_float, metavar="HZ",
                      help="sensor/control rate [Hz] (default 10000)")
     sim.add_argument("--config", metavar="FILE",
                      help="ROS 2 parameter YAML (sections plant_node, pid_node, /**)")
@@ -121,11 +96,11 @@ def _parser() -> argparse.ArgumentParser:
                                      "(as ros2 launch would), record the bag to DIR/bag, stop "
                                      "everything cleanly and analyse the bag.")
     rig.add_argument("--controller", choices=("none", "A", "B", "C"), required=True)
-    rig.add_argument("--duration", type=_positive_float, required=True, metavar="S",
+    rig.add_argument("--duration", type=positive_float, required=True, metavar="S",
                      help="simulated time [s]")
     rig.add_argument("--out", metavar="DIR", required=True, help="run directory (must not exist)")
     rig.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
-    rig.add_argument("--rate", type=_positive_float, metavar="HZ",
+    rig.add_argument("--rate", type=positive_float, metavar="HZ",
                      help="sensor and control rate [Hz] (default: config/rig.yaml's)")
     rig.add_argument("--params", metavar="FILE",
                      help="a ROS 2 parameter file applied after the shipped ones")

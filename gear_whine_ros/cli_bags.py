@@ -5,27 +5,8 @@ from __future__ import annotations
 import argparse
 import os
 
+from gear_whine_ros.cli_args import non_negative_float, positive_float
 from gear_whine_ros.errors import GearWhineError
-
-
-def _rate(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
-    return value
-
-
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 0 <= value < float("inf"):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number of seconds >= 0")
-    return value
 
 
 def add_parsers(sub) -> None:
@@ -34,18 +15,20 @@ def add_parsers(sub) -> None:
         description="Publish a bag's messages with their recorded timing scaled by the rate "
                     "(this project's bags and standard rosbag2 MCAP bags).")
     play.add_argument("bag", help="rosbag2 directory or .mcap file")
-    play.add_argument("--rate", "-r", type=_rate, default=1.0, help="playback speed (default 1)")
+    play.add_argument("--rate", "-r", type=positive_float, default=1.0,
+                      help="playback speed (default 1)")
     play.add_argument("--loop", "-l", action="store_true", help="play again from the start")
     play.add_argument("--topics", nargs="+", metavar="T", default=(), help="only these topics")
-    play.add_argument("--start-offset", type=_seconds, default=0.0, metavar="S",
+    play.add_argument("--start-offset", type=non_negative_float, default=0.0, metavar="S",
                       help="skip the first S seconds of the bag")
-    play.add_argument("--playback-duration", type=_seconds, default=0.0, metavar="S",
+    play.add_argument("--playback-duration", type=non_negative_float, default=0.0, metavar="S",
                       help="play S seconds of bag time (default: to the end)")
-    play.add_argument("--clock", type=_rate, nargs="?", const=40.0, default=0.0, metavar="HZ",
+    play.add_argument("--clock", type=positive_float, nargs="?", const=40.0, default=0.0,
+                      metavar="HZ",
                       help="publish /clock from the bag time at HZ (default 40 when given)")
     play.add_argument("--remap", nargs="+", metavar="OLD:=NEW", default=(),
                       help="publish topic OLD as NEW")
-    play.add_argument("--wait-for-subscribers", type=_seconds, default=1.0, metavar="S",
+    play.add_argument("--wait-for-subscribers", type=non_negative_float, default=1.0, metavar="S",
                       help="wait up to S seconds for a subscriber on every topic (default 1)")
     play.add_argument("--domain-id", type=int, metavar="N",
                       help="ROS_DOMAIN_ID, 0-232 (default: the environment's)")

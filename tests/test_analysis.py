@@ -67,3 +67,25 @@ def test_missing_or_corrupt_bag_is_a_clear_error(tmp_path: Path) -> None:
     (broken / "metadata.yaml").write_text("not: a bag\n")
     with pytest.raises(InputFileError):
         analysis.load(broken)
+
+
+def test_a_recording_cut_short_is_analysed_up_to_the_last_common_tick(bag: Path,
+                                                                       tmp_path: Path) -> None:
+    from gear_whine_ros.bag.bag_reader import read_bag
+    from gear_whine_ros.bag.raw_writer import RawBagWriter
+    from gear_whine_ros.topics import TOPICS_BY_NAME
+
+    # As a killed recorder leaves it: each topic ends at a slightly different tick.
+    source = read_bag(bag)
+    cut = tmp_path / "cut"
+    with RawBagWriter(cut, tuple(TOPICS_BY_NAME[t] for t in source.topic_names)) as writer:
+        for k, topic in enumerate(source.topic_names):
+            index = source.indices(topic)
+            for i in index[: len(index) - 7 * k]:
+                writer.write(topic, int(source.time_ns[i]), source.data[i])
+    with pytest.warns(UserWarning, match="analysed up to"):
+        data = analysis.load(cut)
+    shortest = len(source.indices(source.topic_names[0])) - 7 * (len(source.topic_names) - 1)
+    assert len(data.time) == shortest
+    full = analysis.load(bag)
+    np.testing.assert_array_equal(data.signals["y_g_ddot"], full.signals["y_g_ddot"][:shortest])
