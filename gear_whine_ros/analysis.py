@@ -90,7 +90,12 @@ def load(path: str | Path, teeth_gear: int = 70) -> BagData:
     mesh = data["/rig/mesh"].get("columns")
     if not mesh:
         raise InputFileError(f"bag {path}: /rig/mesh has no labelled columns")
-    rate = 1.0 / float(np.median(np.diff(time)))
+    step = np.diff(time)
+    rate = 1.0 / float(np.median(step))
+    gaps = np.flatnonzero(step > 1.5 / rate)
+    if len(gaps):  # order tracking over a gap would mix unrelated samples
+        raise InputFileError(f"bag {path}: the ticks have a gap of {step[gaps[0]]:.4g} s at "
+                             f"{time[gaps[0]]:.4f} s (a damaged chunk left out by a repair?)")
     steady = data["/drive/steady_torque"].get("wrench.torque.z", np.zeros(0))
     # A graph without an FxLMS node records no ripple message: the ripple was zero.
     ripple = data["/drive/torque_ripple"].get("wrench.torque.z", np.zeros(n))

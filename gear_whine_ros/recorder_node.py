@@ -11,9 +11,10 @@ The recorder tells the plant how far it got (/recorder/progress: the latest tick
 holds on every plant and PID topic), so in lock-step the plant never outruns it by
 more than the topics' history. On SIGINT/SIGTERM it takes what is still arriving
 (until the topics are quiet, at most DRAIN_LIMIT) and finalises the bag. A chunk is
-closed and handed to the OS at least every `chunk_period`, so after a SIGKILL the
-bag holds everything up to then (`gear-whine bag repair`); a write error (disk full)
-stops the recorder with one line, keeping the closed chunks.
+closed at 1 MiB, or after `chunk_period` at the first moment nothing waits to be
+recorded, and handed to the OS at once, so after a SIGKILL the bag holds everything
+up to then (`gear-whine bag repair`); a write error (disk full) stops the recorder
+with one line, keeping the closed chunks.
 """
 
 from __future__ import annotations

@@ -17,13 +17,13 @@ import sys
 import time
 from collections.abc import Sequence
 
-import yaml
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import InvalidTopicNameException, ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.validate_full_topic_name import validate_full_topic_name
 from rosgraph_msgs.msg import Clock
 
 from gear_whine_ros.bag.bag_reader import read_bag
@@ -35,23 +35,20 @@ from gear_whine_ros.ros.runtime import run_node
 
 ACK_TIMEOUT = 5.0  # [s] longest wait for reliable subscribers to acknowledge the end
 LONGEST_SLEEP = 0.05  # [s] so a stop request is seen promptly in long gaps
+MAX_DEPTH = 10_000  # history depth of a replayed topic, at most
+STOP_CHECK = 256  # messages between checks for a stop request while behind schedule
 _NAMES = {"reliability": {1: "reliable", 2: "best_effort"},
           "durability": {1: "transient_local", 2: "volatile"},
           "history": {1: "keep_last", 2: "keep_all"}}
 
 
-def recorded_qos(text: str) -> QoSProfile:
-    """The QoS to replay a topic with, from its rosbag2 `offered_qos_profiles`.
+def recorded_qos(profiles: list[dict]) -> QoSProfile:
+    """The QoS to replay a topic with, from its recorded `offered_qos_profiles`.
 
     As `ros2 bag play`: reliable (and transient local) only if every recorded
     publisher was; the depth of the deepest (at least 10). Older rosbag2 writes the
     policies as numbers, newer (and rosbags) as names: both are read.
     """
-    try:
-        profiles = yaml.safe_load(text) if text else []
-    except yaml.YAMLError:
-        profiles = []
-    profiles = [p for p in profiles if isinstance(p, dict)] if isinstance(profiles, list) else []
 
     def policy(p: dict, key: str, default: str) -> str:
         value = p.get(key, default)
@@ -61,7 +58,10 @@ def recorded_qos(text: str) -> QoSProfile:
                                       for p in profiles)
     latched = bool(profiles) and all(
         policy(p, "durability", "volatile") == "transient_local" for p in profiles)
-    depths = [p.get("depth") for p in profiles if isinstance(p.get("depth"), int)]
+    # A recorded depth beyond MAX_DEPTH (a damaged or hostile bag) would have DDS
+    # allocate that history: it is capped.
+    depths = [min(p["depth"], MAX_DEPTH) for p in profiles
+              if isinstance(p.get("depth"), int) and p["depth"] > 0]
     return QoSProfile(
         reliability=ReliabilityPolicy.RELIABLE if reliable or not profiles
         else ReliabilityPolicy.BEST_EFFORT,
@@ -96,20 +96,36 @@ class ReplayNode(Node):
                                  "must be 0-3600 s")
         self.plan = plan(read_bag(path), options)
         bag = self.plan.bag
-        self.publishers_by_topic = []  # by the bag's topic index; None: not replayed
-        for name in bag.topic_names:
-            info = bag.topics[name]
-            cls = import_message_class(info.msgtype) if name in self.plan.topics else None
-            if name in self.plan.topics and cls is None:
-                self.get_logger().warning(f"skipping {name}: type {info.msgtype} is not "
-                                          "installed here")
-            self.publishers_by_topic.append(
-                None if cls is None else
-                self.create_publisher(cls, self.plan.topics[name], recorded_qos(info.offered_qos)))
+        self.publishers_by_topic = [  # by the bag's topic index; None: not replayed
+            self._publisher(name) if name in self.plan.topics else None
+            for name in bag.topic_names]
+        if not any(self.publishers_by_topic):
+            raise ParameterError(f"{path}: none of the chosen topics can be replayed here")
         self.clock_pub = (self.create_publisher(Clock, "/clock", 10)
                           if options.clock_rate > 0 else None)
         self.published = 0
         self.pass_wall = 0.0  # [s] from the start of the last pass to its last message
+
+    def _publisher(self, name: str):
+        """The publisher of a bag topic, or None (and a warning) if it cannot be replayed."""
+        info = self.plan.bag.topics[name]
+        target = self.plan.topics[name]
+        reason = None
+        if info.message_encoding != "cdr":
+            reason = f"its messages are {info.message_encoding!r}, not ROS 2 CDR"
+        elif not info.msgtype:
+            reason = "it has no message type (schema)"
+        elif (cls := import_message_class(info.msgtype)) is None:
+            reason = f"type {info.msgtype} is not installed here"
+        else:
+            try:
+                validate_full_topic_name(target)
+            except InvalidTopicNameException:
+                reason = f"{target!r} is not a valid ROS 2 topic name (--remap it)"
+        if reason is not None:
+            self.get_logger().warning(f"skipping {name}: {reason}")
+            return None
+        return self.create_publisher(cls, target, recorded_qos(info.qos_profiles()))
 
     def _strings(self, name: str, description: str) -> tuple[str, ...]:
         try:
@@ -126,17 +142,21 @@ class ReplayNode(Node):
         period = 1.0 / p.options.clock_rate if self.clock_pub else float("inf")
         start = time.monotonic()
         next_clock = 0.0 if self.clock_pub else float("inf")
-        for i, offset in zip(p.indices.tolist(), p.offsets.tolist(), strict=True):
+        for k, (i, offset) in enumerate(zip(p.indices.tolist(), p.offsets.tolist(),
+                                            strict=True)):
+            if k % STOP_CHECK == 0 and stopped():  # also when behind schedule (never sleeping)
+                return False
             while True:
                 now = time.monotonic() - start
                 if self.clock_pub is not None and now >= next_clock:
                     self.clock_pub.publish(Clock(clock=stamp(p.clock_ns(now))))
-                    next_clock += period
+                    # Behind schedule, the missed /clock ticks are skipped, not sent late.
+                    next_clock = max(next_clock + period, now)
                 if now >= offset:
                     break
                 if stopped():
                     return False
-                time.sleep(min(offset - now, next_clock - now, LONGEST_SLEEP))
+                time.sleep(max(0.0, min(offset - now, next_clock - now, LONGEST_SLEEP)))
             pub = pubs[topic_of[i]]
             if pub is not None:
                 pub.publish(data[i])  # bytes: published serialized, as recorded

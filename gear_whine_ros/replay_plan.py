@@ -97,11 +97,11 @@ def plan(bag: Bag, options: ReplayOptions) -> ReplayPlan:
         keep &= bag.time_ns >= start
         if options.playback_duration > 0:
             keep &= bag.time_ns <= start + round(options.playback_duration * 1e9)
-    else:
-        start = 0
     indices = np.flatnonzero(keep)
-    if len(indices):
-        start = int(bag.time_ns[indices[0]])
+    if not len(indices):
+        raise ParameterError("nothing to replay: the bag holds no message of the chosen topics "
+                             "in the chosen time range")
+    start = int(bag.time_ns[indices[0]])
     offsets = (bag.time_ns[indices] - start) / 1e9 / options.rate
     return ReplayPlan(bag, options, indices, offsets,
                       {t: remap.get(t, t) for t in chosen}, start)

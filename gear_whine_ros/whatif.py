@@ -111,6 +111,9 @@ def read_recording(bag: str | Path, error_signal: str, teeth_gear: int = 70) -> 
     if "gear" not in enc.get("name", ()):
         raise InputFileError(f"bag {bag}: {ENCODER.name} has no joint 'gear'")
     gear = enc["name"].index("gear")
+    for column in ("position", "velocity"):
+        if enc[column].ndim != 2 or enc[column].shape[1] <= gear:
+            raise InputFileError(f"bag {bag}: {ENCODER.name} has no {column} of joint 'gear'")
     # Paired by header stamp, as fxlms_node pairs them.
     stamps, ie, ix = np.intersect1d(enc["stamp_ns"], src["stamp_ns"], return_indices=True)
     if len(stamps) < MIN_TICKS:
@@ -202,12 +205,19 @@ class OrderResult:
 
     @property
     def attenuation_db(self) -> float:
-        return 20 * math.log10(self.disturbance / self.predicted)
+        return _db(self.disturbance, self.predicted)
 
     @property
     def recorded_attenuation_db(self) -> float:
         """The recorded controller's, against the same estimated d (0 in a baseline bag)."""
-        return 20 * math.log10(self.disturbance / self.recorded)
+        return _db(self.disturbance, self.recorded)
+
+
+def _db(before: float, after: float) -> float:
+    """20 log10(before / after); nan when there is nothing at the order to begin with."""
+    if before <= 0.0:
+        return math.nan
+    return math.inf if after <= 0.0 else 20 * math.log10(before / after)
 
 
 @dataclass
@@ -311,7 +321,7 @@ def residual_envelope(time: np.ndarray, theta_gear: np.ndarray, teeth_gear: int,
             sums = (np.bincount(block, x * carrier.real)
                     + 1j * np.bincount(block, x * carrier.imag))
             amps.append(np.abs(sums - mean * total))
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):  # nothing at the order: nan
             out[:, i] = 20 * np.log10(amps[1] / amps[0])
     return times, out
 

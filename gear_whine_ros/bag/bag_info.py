@@ -6,6 +6,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from gear_whine_ros.bag.bag_reader import Bag, read_bag
+from gear_whine_ros.errors import InputFileError
 
 
 def _size(n: int) -> str:
@@ -26,8 +27,12 @@ def describe(bag: Bag) -> str:
     start = int(bag.time_ns.min()) if len(bag.time_ns) else 0
     end = int(bag.time_ns.max()) if len(bag.time_ns) else 0
     width = max((len(t) for t in bag.topics), default=0)
-    state = "complete" if bag.finished else "INCOMPLETE: " + "; ".join(
-        bag.problems or ["no metadata.yaml"]) + f" (`gear-whine bag repair {bag.path}`)"
+    if bag.finished and not bag.problems:
+        state = "complete"
+    else:
+        state = ("NOT INTACT (unfinished or damaged): "
+                 + "; ".join(bag.problems or ["no metadata.yaml"])
+                 + f" (`gear-whine bag repair {bag.path}`)")
     lines = [
         f"Files:             {', '.join(f.path.name for f in bag.files)}",
         f"Bag size:          {_size(sum(f.size for f in bag.files))}",
@@ -47,7 +52,13 @@ def describe(bag: Bag) -> str:
 
 def info(path: str | Path) -> tuple[str, bool]:
     """The info text and whether the bag is complete (an incomplete one is salvaged)."""
-    bag = read_bag(path, strict=False)
-    if bag.finished:
-        bag = read_bag(path)  # complete: also check it strictly (counts, CRCs)
-    return describe(bag), bag.finished
+    try:
+        bag = read_bag(path)  # strict: intact and consistent with its metadata.yaml
+    except InputFileError as exc:
+        try:
+            bag = read_bag(path, strict=False)  # what can be salvaged, and what is wrong
+        except InputFileError:
+            raise exc from None
+        if bag.finished:  # the files are intact: the inconsistency is in metadata.yaml
+            bag.files[0].problems.append(str(exc))
+    return describe(bag), bag.finished and not bag.problems

@@ -29,6 +29,14 @@ class TopicInfo:
     offered_qos: str  # the rosbag2 `offered_qos_profiles` YAML text, "" if none
     count: int
 
+    def qos_profiles(self) -> list[dict]:
+        """The recorded publishers' QoS profiles (mappings); [] if none or unreadable."""
+        try:
+            profiles = yaml.safe_load(self.offered_qos) if self.offered_qos else []
+        except yaml.YAMLError:
+            return []
+        return [p for p in profiles if isinstance(p, dict)] if isinstance(profiles, list) else []
+
 
 @dataclass
 class Bag:
@@ -49,7 +57,9 @@ class Bag:
 
     @property
     def finished(self) -> bool:
-        return all(f.finished for f in self.files) and self.metadata is not None
+        # A bare .mcap file has no metadata.yaml to miss; a rosbag2 directory needs it.
+        return all(f.finished for f in self.files) and (
+            self.metadata is not None or self.path.is_file())
 
     @property
     def problems(self) -> list[str]:
@@ -135,7 +145,11 @@ def read_bag(path: str | Path, strict: bool = True) -> Bag:
     """
     path = Path(path)
     paths, info = bag_files(path, strict)
-    files = [read_mcap(p, strict) for p in paths]
+    return combine(path, [read_mcap(p, strict) for p in paths], info, strict)
+
+
+def combine(path: Path, files: list[McapFile], info: dict | None, strict: bool = True) -> Bag:
+    """One Bag of the files' messages (in log-time order); `info`: their metadata.yaml."""
     topics: dict[str, TopicInfo] = {}
     names: list[str] = []
     topic_parts, times, data = [], [], []

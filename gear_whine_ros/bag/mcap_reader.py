@@ -1,44 +1,55 @@
-"""Reading one MCAP file, record by record, checking everything the format lets us check.
+"""Reading one MCAP file, record by record, checking what the format lets a reader check.
 
 Why not a library reader: the rig's users read bags that a killed recorder left
 unfinished, and bags damaged on a disk; both must end in one clear sentence (which
-byte, what is wrong, what to do), never in a traceback or a hang, and a repair must
-know exactly where the good data ends. This reader walks the file from the start
-(the summary is not needed, so an unfinished file reads up to its last complete
-record) and checks, against the MCAP specification (mcap.dev/spec):
+byte, what is wrong, what to do), never in a traceback, a hang or a memory blow-up,
+and a repair must know exactly which records are good. This reader walks the file
+from the start (an unfinished file reads up to its last complete record) and checks,
+against the MCAP specification (mcap.dev/spec):
 
 * the magic at both ends, record lengths within the file and within each record;
 * chunk sizes, the chunk CRC and the data-section CRC (when the writer computed them:
-  0 means "not computed"), decompression to exactly the stated size;
-* channels and schemas referenced before use, one definition per id;
-* the footer's summary offset and CRC, the statistics' counts against the messages.
+  0 means "not computed"), decompression to exactly the stated size (and no more:
+  a damaged size field cannot make it allocate beyond the stated size);
+* channels and schemas defined before use, one definition per id;
+* the message indexes after each chunk against the chunk's messages;
+* the summary: its chunk indexes against the chunks, its summary offsets against its
+  records, its statistics against the messages, the footer's offsets and CRC.
 
-`strict=True` raises `InputFileError` at the first problem; `strict=False` (salvage)
-stops there and says why in `McapFile.problem`, keeping what came before.
+`strict=True` raises `InputFileError` at the first problem. `strict=False` (salvage)
+records each problem in `McapFile.problems` and goes on where it can: a damaged chunk
+(its framing intact) is skipped and the next record read; a record cut off or a
+length past the file ends the reading. `McapFile.items` lists the good top-level
+records in file order, what `bag repair` rebuilds a file from.
 """
 
 from __future__ import annotations
 
+import io
 import struct
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from gear_whine_ros.errors import InputFileError
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
-OP_MESSAGE_INDEX, OP_STATISTICS, OP_DATA_END = 0x07, 0x0B, 0x0F
+OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_SUMMARY_OFFSET, OP_DATA_END = (
+    0x07, 0x08, 0x0B, 0x0E, 0x0F)
 SUMMARY_OPS = {0x03, 0x04, 0x08, 0x0A, 0x0B, 0x0D, 0x0E}  # records allowed after DataEnd
 CHUNK_LIMIT = 2**30  # [bytes] largest uncompressed chunk accepted (rosbag2 writes ~1 MiB)
 
 _RECORD = struct.Struct("<BQ")
-_MESSAGE = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log and publish time
+# A message record: opcode, length, channel, sequence, log and publish time (31 bytes).
+MESSAGE_HEADER = struct.Struct("<BQHIQQ")
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 
 
 class McapError(Exception):
-    """A problem at a byte offset of the file (turned into InputFileError or a salvage stop)."""
+    """A problem at a byte offset of the file (turned into InputFileError or a salvage note)."""
 
     def __init__(self, offset: int, reason: str) -> None:
         super().__init__(f"{reason} (at byte {offset})")
@@ -64,17 +75,25 @@ class Channel:
 
 @dataclass
 class ChunkInfo:
-    """Where a complete chunk sits in the file (what a chunk index record holds)."""
+    """A complete, intact chunk: where it is and which messages it holds."""
 
-    start: int  # offset of the chunk record
+    start: int  # offset of the chunk record in the file
     length: int  # bytes of the chunk record
-    message_start: int  # [ns] earliest log time in it (0 if it holds no messages)
-    message_end: int  # [ns]
     compression: str
     compressed_size: int
     uncompressed_size: int
-    index_offsets: dict[int, int] = field(default_factory=dict)  # channel -> message index
-    index_length: int = 0  # bytes of the message index records after the chunk
+    first: int  # its messages are McapFile.data[first:last]
+    last: int
+
+
+@dataclass(frozen=True)
+class Item:
+    """A good top-level record of the data section: a chunk, or a loose schema, channel
+    or message record (bytes start..end of the file)."""
+
+    start: int
+    end: int
+    chunk: ChunkInfo | None = None
 
 
 @dataclass
@@ -88,12 +107,19 @@ class McapFile:
     channels: dict[int, Channel] = field(default_factory=dict)
     channel_ids: list[int] = field(default_factory=list)  # per message
     log_times: list[int] = field(default_factory=list)  # per message [ns]
+    offsets: list[int] = field(default_factory=list)  # per message: its record in its chunk
     data: list[bytes] = field(default_factory=list)  # per message, serialized
     chunks: list[ChunkInfo] = field(default_factory=list)
-    finished: bool = False  # footer and closing magic read: the writer closed the file
-    problem: str | None = None  # salvage: why the reading stopped early
-    good_end: int = 0  # bytes of the file up to the end of the last complete record
+    items: list[Item] = field(default_factory=list)
+    finished: bool = False  # read to the closing magic with no problem
+    problems: list[str] = field(default_factory=list)  # salvage: what was wrong, where
+    cut_off: int = 0  # bytes at the end that could not be read as records (salvage)
     size: int = 0
+    header_end: int = 0  # the magic and the header record end here
+
+    @property
+    def problem(self) -> str | None:
+        return "; ".join(self.problems) if self.problems else None
 
     def msgtype(self, channel_id: int) -> str:
         channel = self.channels[channel_id]
@@ -123,6 +149,10 @@ class _Cursor:
     def u64(self) -> int:
         return _U64.unpack(self.take(8))[0]
 
+    def u32_or_zero(self) -> int:
+        """A trailing field an older writer may leave out: the spec reads it as 0."""
+        return self.u32() if self.pos + 4 <= self.end else 0
+
     def string(self) -> str:
         raw = self.take(self.u32())
         try:
@@ -130,20 +160,25 @@ class _Cursor:
         except UnicodeDecodeError:
             raise McapError(self.pos, "a string is not UTF-8") from None
 
-    def string_map(self) -> dict[str, str]:
+    def sized(self) -> _Cursor:
+        """The cursor over a u32-length-prefixed map inside this record (skipped here)."""
         size = self.u32()
         if self.pos + size > self.end:
             raise McapError(self.pos, "a map runs past the end of its record")
         inner = _Cursor(self.buf, self.pos, self.pos + size)
-        out: dict[str, str] = {}
+        self.pos += size
+        return inner
+
+    def string_map(self) -> dict[str, str]:
+        inner, out = self.sized(), {}
         while inner.pos < inner.end:
             key = inner.string()
             out[key] = inner.string()
-        self.pos = inner.end
         return out
 
 
-def _decompress(compression: str, data: bytes, size: int, offset: int) -> bytes:
+def decompress(compression: str, data: bytes, size: int, offset: int) -> bytes:
+    """A chunk's records; never more than `size` + 1 bytes are produced."""
     if size > CHUNK_LIMIT:
         raise McapError(offset, f"chunk claims {size} bytes uncompressed, over the "
                                 f"{CHUNK_LIMIT} accepted")
@@ -153,11 +188,12 @@ def _decompress(compression: str, data: bytes, size: int, offset: int) -> bytes:
         elif compression == "zstd":
             import zstandard
 
-            out = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+            with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data)) as reader:
+                out = reader.read(size + 1)
         elif compression == "lz4":
             import lz4.frame
 
-            out = lz4.frame.decompress(data)
+            out = lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size + 1)
         else:
             raise McapError(offset, f"chunk compression {compression!r} is not supported")
     except McapError:
@@ -165,17 +201,28 @@ def _decompress(compression: str, data: bytes, size: int, offset: int) -> bytes:
     except Exception as exc:  # zstandard.ZstdError, lz4's RuntimeError: damaged data
         raise McapError(offset, f"chunk does not decompress ({exc})") from None
     if len(out) != size:
-        raise McapError(offset, f"chunk decompresses to {len(out)} bytes, not the {size} stated")
+        got = f"more than {size}" if len(out) > size else str(len(out))
+        raise McapError(offset, f"chunk decompresses to {got} bytes, not the {size} stated")
     return out
 
 
 class _Parser:
-    def __init__(self, path: Path, buf: bytes) -> None:
+    def __init__(self, path: Path, buf: bytes, strict: bool) -> None:
         self.buf = buf
+        self.strict = strict
         self.out = McapFile(path, size=len(buf))
         self.counts: dict[int, int] = {}
-        self.stats: tuple[int, dict[int, int]] | None = None
+        self.stats: tuple | None = None
         self.summary_start = 0
+        self.summary_records: list[tuple[int, int]] = []  # (offset, opcode)
+        self.chunk_indexes: list[tuple] = []  # (offset, the chunk index's fields)
+        self.summary_offsets: list[tuple[int, int, int, int]] = []  # (offset, group, start, len)
+
+    def problem(self, exc: McapError) -> None:
+        """Strict: the error. Salvage: note it and go on."""
+        if self.strict:
+            raise exc
+        self.out.problems.append(str(exc))
 
     # ------------------------------------------------------------------ definitions
     def schema(self, c: _Cursor, offset: int) -> None:
@@ -198,73 +245,124 @@ class _Parser:
         self.counts.setdefault(cid, 0)
 
     # ------------------------------------------------------------------ data
-    def records(self, buf: bytes, pos: int, end: int, in_chunk: bool) -> int:
-        """Parse records in buf[pos:end]; returns where the data section ends (or end)."""
+    def chunk_records(self, raw: bytes) -> None:
+        """The schema, channel and message records of a decompressed chunk."""
         out = self.out
-        cids, times, datas = out.channel_ids, out.log_times, out.data
+        cids, times, offsets, datas = out.channel_ids, out.log_times, out.offsets, out.data
         channels, counts = out.channels, self.counts
-        unpack_message, unpack_record = _MESSAGE.unpack_from, _RECORD.unpack_from
+        unpack_message, unpack_record = MESSAGE_HEADER.unpack_from, _RECORD.unpack_from
+        pos, end = 0, len(raw)
         while pos < end:
             if pos + 9 > end:
                 raise McapError(pos, "a record is cut off in its header")
-            op, length = unpack_record(buf, pos)
+            op, length = unpack_record(raw, pos)
             body, nxt = pos + 9, pos + 9 + length
             if nxt > end:
-                where = "its chunk" if in_chunk else "the file"
-                raise McapError(pos, f"a record (opcode 0x{op:02x}) runs past the end of {where}")
+                raise McapError(pos, f"a record (opcode 0x{op:02x}) runs past its chunk")
             if op == OP_MESSAGE:
                 if length < 22:
                     raise McapError(pos, "a message record is too short")
-                _, _, cid, _, log_time, _ = unpack_message(buf, pos)
+                _, _, cid, _, log_time, _ = unpack_message(raw, pos)
                 if cid not in channels:
                     raise McapError(pos, f"a message on channel {cid}, never defined")
                 cids.append(cid)
                 times.append(log_time)
-                datas.append(buf[body + 22 : nxt])
+                offsets.append(pos)
+                datas.append(raw[body + 22 : nxt])
                 counts[cid] += 1
             elif op == OP_SCHEMA:
-                self.schema(_Cursor(buf, body, nxt), pos)
+                self.schema(_Cursor(raw, body, nxt), pos)
             elif op == OP_CHANNEL:
-                self.channel(_Cursor(buf, body, nxt), pos)
-            elif in_chunk:
+                self.channel(_Cursor(raw, body, nxt), pos)
+            elif op < 0x80:
                 raise McapError(pos, f"record opcode 0x{op:02x} is not allowed inside a chunk")
-            elif op == OP_CHUNK:
-                self.chunk(_Cursor(buf, body, nxt), pos)
-            elif op == OP_MESSAGE_INDEX and out.chunks and length >= 2:
-                chunk = out.chunks[-1]  # the indexes follow their chunk
-                if chunk.start + chunk.length + chunk.index_length == pos:
-                    chunk.index_offsets[_U16.unpack_from(buf, body)[0]] = pos
-                    chunk.index_length += 9 + length
-            elif op == OP_DATA_END:
-                return pos
-            elif op in (OP_HEADER, OP_FOOTER):
-                raise McapError(pos, f"record opcode 0x{op:02x} in the data section")
-            elif op == 0 or (op >= 0x80 and op != 0xFF):
-                pass  # reserved / private records: the spec says skip them
-            # message indexes, attachments, metadata: skipped (nothing here needs them)
-            if not in_chunk:
-                out.good_end = nxt
             pos = nxt
-        return end
 
-    def chunk(self, c: _Cursor, offset: int) -> None:
-        c.u64(), c.u64()  # message start and end time: derived, not trusted
+    def chunk(self, c: _Cursor, offset: int) -> ChunkInfo:
+        c.u64(), c.u64()  # message start and end time: checked against the chunk index
         size, crc, compression = c.u64(), c.u32(), c.string()
-        data = c.take(c.u64())
-        if c.pos != c.end:
-            raise McapError(offset, "chunk record is longer than its data")
-        raw = _decompress(compression, data, size, offset)
+        data = c.take(c.u64())  # fields after the data, if a later spec adds any: ignored
+        raw = decompress(compression, data, size, offset)
         if crc and zlib.crc32(raw) != crc:
             raise McapError(offset, "chunk CRC does not match its data")
-        before = len(self.out.data)
+        out = self.out
+        before = len(out.data)
         try:
-            self.records(raw, 0, len(raw), in_chunk=True)
+            self.chunk_records(raw)
         except McapError as exc:  # offsets inside a chunk mean nothing on disk
-            del self.out.channel_ids[before:], self.out.log_times[before:], self.out.data[before:]
+            for kept in (out.channel_ids, out.log_times, out.offsets, out.data):
+                del kept[before:]
             raise McapError(offset, f"inside a chunk: {exc}") from None
-        times = self.out.log_times[before:]
-        self.out.chunks.append(ChunkInfo(offset, c.end - offset, min(times, default=0),
-                                         max(times, default=0), compression, len(data), size))
+        return ChunkInfo(offset, c.end - offset, compression, len(data), size, before,
+                         len(out.data))
+
+    def message_index(self, c: _Cursor, offset: int, chunk: ChunkInfo) -> None:
+        """A message index after `chunk` must list exactly its messages on the channel."""
+        cid = c.u16()
+        entries = c.take(c.u32())
+        if len(entries) % 16:
+            raise McapError(offset, "a message index's entries are not (time, offset) pairs")
+        index = np.frombuffer(entries, dtype="<u8").reshape(-1, 2)
+        a, b = chunk.first, chunk.last
+        mine = np.asarray(self.out.channel_ids[a:b]) == cid
+        times = np.asarray(self.out.log_times[a:b], dtype=np.uint64)[mine]
+        offsets = np.asarray(self.out.offsets[a:b], dtype=np.uint64)[mine]
+        order = np.argsort(index[:, 1], kind="stable")
+        if not (np.array_equal(index[order, 1], offsets)
+                and np.array_equal(index[order, 0], times)):
+            raise McapError(offset, f"the message index of channel {cid} does not match "
+                                    "its chunk")
+
+    def data_section(self, pos: int) -> int:
+        """Top-level records from `pos`; returns where the data-end record is (or EOF)."""
+        buf, out = self.buf, self.out
+        chunk: ChunkInfo | None = None  # the chunk the next message indexes belong to
+        while pos < len(buf):
+            if pos + 9 > len(buf):
+                raise McapError(pos, "a record is cut off in its header")
+            op, length = _RECORD.unpack_from(buf, pos)
+            body, nxt = pos + 9, pos + 9 + length
+            if nxt > len(buf):
+                raise McapError(pos, f"a record (opcode 0x{op:02x}) runs past the end of the "
+                                     "file")
+            c = _Cursor(buf, body, nxt)
+            try:
+                if op == OP_CHUNK:
+                    chunk = None
+                    info = self.chunk(c, pos)
+                    out.chunks.append(info)
+                    out.items.append(Item(pos, nxt, info))
+                    chunk = info
+                elif op == OP_MESSAGE_INDEX:
+                    if chunk is not None:
+                        self.message_index(c, pos, chunk)
+                elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
+                    chunk = None
+                    if op == OP_MESSAGE:  # outside chunks (an unchunked writer)
+                        self.loose_message(c, pos, nxt)
+                    else:
+                        (self.schema if op == OP_SCHEMA else self.channel)(c, pos)
+                    out.items.append(Item(pos, nxt))
+                elif op == OP_DATA_END:
+                    return pos
+                elif op in (OP_HEADER, OP_FOOTER) or op in SUMMARY_OPS - {3, 4}:
+                    raise McapError(pos, f"record opcode 0x{op:02x} in the data section")
+                else:
+                    chunk = None  # attachments, metadata, reserved: nothing here needs them
+            except McapError as exc:
+                self.problem(exc)  # salvage: skip this record, its framing is intact
+            pos = nxt
+        return pos
+
+    def loose_message(self, c: _Cursor, pos: int, nxt: int) -> None:
+        cid, _, log_time, _ = c.u16(), c.u32(), c.u64(), c.u64()
+        if cid not in self.out.channels:
+            raise McapError(pos, f"a message on channel {cid}, never defined")
+        self.out.channel_ids.append(cid)
+        self.out.log_times.append(log_time)
+        self.out.offsets.append(pos)
+        self.out.data.append(self.buf[c.pos : nxt])
+        self.counts[cid] += 1
 
     # ------------------------------------------------------------------ summary
     def summary(self, pos: int) -> None:
@@ -281,23 +379,31 @@ class _Parser:
             if op == OP_FOOTER:
                 self.footer(c, pos)
                 return
-            if op not in SUMMARY_OPS and not op >= 0x80:
+            if op not in SUMMARY_OPS and op < 0x80:
                 raise McapError(pos, f"record opcode 0x{op:02x} is not allowed in the summary")
+            self.summary_records.append((pos, op))
             if op == OP_SCHEMA:
                 self.schema(c, pos)
             elif op == OP_CHANNEL:
                 self.channel(c, pos)
+            elif op == OP_CHUNK_INDEX:
+                start, end, offset, chunk_len = c.u64(), c.u64(), c.u64(), c.u64()
+                c.sized()  # message index offsets: the indexes themselves are checked
+                c.u64()
+                compression = c.string()
+                self.chunk_indexes.append((pos, start, end, offset, chunk_len, compression,
+                                           c.u64(), c.u64()))
             elif op == OP_STATISTICS:
-                total = c.u64()
-                c.u16(), c.u32(), c.u32(), c.u32(), c.u32(), c.u64(), c.u64()
-                per = _Cursor(buf, c.pos + 4, c.pos + 4 + c.u32())
-                if per.end > c.end:
-                    raise McapError(pos, "the statistics' channel counts run past the record")
-                counts = {}
+                fields = (c.u64(), c.u16(), c.u32(), c.u32(), c.u32(), c.u32(), c.u64(),
+                          c.u64())
+                per, counts = c.sized(), {}
                 while per.pos < per.end:
                     cid = per.u16()
                     counts[cid] = per.u64()
-                self.stats = (total, counts)
+                self.stats = (pos, *fields, counts)
+            elif op == OP_SUMMARY_OFFSET:
+                group, start, group_len = c.take(1)[0], c.u64(), c.u64()
+                self.summary_offsets.append((pos, group, start, group_len))
             pos = nxt
 
     def footer(self, c: _Cursor, pos: int) -> None:
@@ -313,19 +419,42 @@ class _Parser:
         if self.buf[end : end + 8] != MAGIC or end + 8 != len(self.buf):
             raise McapError(end, "the file does not end with the MCAP magic after its footer")
 
-    def check_statistics(self) -> None:
+    def check_summary(self) -> None:
+        """The summary's indexes, offsets and statistics against what the file holds."""
+        out = self.out
+        by_start = {chunk.start: chunk for chunk in out.chunks}
+        times = np.asarray(out.log_times, dtype=np.uint64)
+        for pos, start, end, offset, length, compression, compressed, size in \
+                self.chunk_indexes:
+            chunk = by_start.get(offset)
+            span = times[chunk.first : chunk.last] if chunk is not None else times[:0]
+            if chunk is None or (length, compression, compressed, size) != (
+                    chunk.length, chunk.compression, chunk.compressed_size,
+                    chunk.uncompressed_size) or (len(span) and (
+                    start, end) != (int(span.min()), int(span.max()))):
+                raise McapError(pos, "a chunk index does not match the chunk it points at")
+        ops = dict(self.summary_records)
+        for pos, group, start, length in self.summary_offsets:
+            if length == 0:
+                continue  # an empty group (the mcap writer lists those too)
+            inside = [op for at, op in self.summary_records if start <= at < start + length]
+            if start not in ops or not inside or set(inside) != {group}:
+                raise McapError(pos, "a summary offset does not point at its group of records")
         if self.stats is None:
             return
-        total, per_channel = self.stats
+        pos, total, schemas, channels, _, _, chunks, start, end, per_channel = self.stats
         seen = sum(self.counts.values())
-        if total != seen:
-            raise McapError(self.summary_start, f"the statistics count {total} messages, "
-                                                f"the file holds {seen}")
+        held = {"messages": (total, seen), "chunks": (chunks, len(out.chunks)),
+                "schemas": (schemas, len(out.schemas)), "channels": (channels, len(out.channels))}
+        if seen:
+            held["start time"] = (start, int(times.min()))
+            held["end time"] = (end, int(times.max()))
         for cid, n in per_channel.items():
-            if self.counts.get(cid, 0) != n:
-                raise McapError(self.summary_start, f"the statistics count {n} messages on "
-                                                    f"channel {cid}, the file holds "
-                                                    f"{self.counts.get(cid, 0)}")
+            held[f"messages on channel {cid}"] = (n, self.counts.get(cid, 0))
+        for what, (listed, found) in held.items():
+            if listed != found:
+                raise McapError(pos, f"the statistics list {listed} for {what}, the file "
+                                     f"holds {found}")
 
     # ------------------------------------------------------------------ file
     def parse(self) -> None:
@@ -335,22 +464,27 @@ class _Parser:
         if len(buf) < 17 or buf[8] != OP_HEADER:
             raise McapError(8, "no header record after the magic")
         _, length = _RECORD.unpack_from(buf, 8)
-        c = _Cursor(buf, 17, min(17 + length, len(buf)))
         if 17 + length > len(buf):
             raise McapError(8, "the header record runs past the end of the file")
+        c = _Cursor(buf, 17, 17 + length)
         out.profile, out.library = c.string(), c.string()
-        out.good_end = 17 + length
-        data_end = self.records(buf, out.good_end, len(buf), in_chunk=False)
+        out.header_end = 17 + length
+        try:
+            data_end = self.data_section(out.header_end)
+        except McapError as exc:  # framing lost: nothing after this can be found
+            out.cut_off = len(buf) - exc.offset
+            raise
         if data_end == len(buf):
             raise McapError(len(buf), "the file ends without a data-end record and summary "
                                       "(not closed by its writer)")
-        c = _Cursor(buf, data_end + 9, data_end + 9 + _RECORD.unpack_from(buf, data_end)[1])
-        crc = c.u32()
+        _, length = _RECORD.unpack_from(buf, data_end)
+        c = _Cursor(buf, data_end + 9, data_end + 9 + length)
+        crc = c.u32_or_zero()
         if crc and zlib.crc32(buf[:data_end]) != crc:
-            raise McapError(data_end, "data section CRC does not match")
+            self.problem(McapError(data_end, "data section CRC does not match"))
         self.summary(c.end)
-        self.check_statistics()
-        out.finished = True
+        self.check_summary()
+        out.finished = not out.problems
 
 
 def read_mcap(path: str | Path, strict: bool = True) -> McapFile:
@@ -363,17 +497,21 @@ def read_mcap(path: str | Path, strict: bool = True) -> McapFile:
     """
     path = Path(path)
     try:
-        buf = path.read_bytes()
+        with path.open("rb") as f:
+            if f.read(8) != MAGIC:  # before reading a large file that is no MCAP at all
+                raise InputFileError(f"cannot read bag file {path}: not an MCAP file (no MCAP "
+                                     "magic at the start)")
+            buf = MAGIC + f.read()
     except OSError as exc:
         raise InputFileError(f"cannot read {path}: {exc.strerror or exc}") from None
-    parser = _Parser(path, buf)
+    parser = _Parser(path, buf, strict)
     try:
         parser.parse()
     except McapError as exc:
         if strict:
             kept = len(parser.out.data)
-            hint = f"; `gear-whine bag repair` recovers the {kept} messages before it"
+            hint = f"; `gear-whine bag repair` recovers what is intact ({kept} messages before it)"
             raise InputFileError(f"cannot read bag file {path}: {exc}{hint if kept else ''}") \
                 from None
-        parser.out.problem = str(exc)
+        parser.out.problems.append(str(exc))
     return parser.out

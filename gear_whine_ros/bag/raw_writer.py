@@ -17,8 +17,8 @@ from typing import cast
 
 import numpy as np
 
+from gear_whine_ros.bag.mcap_reader import MESSAGE_HEADER
 from gear_whine_ros.bag.rig_bag import (
-    _MESSAGE_HEADER,
     TYPESTORE,
     _BulkMcapStorage,
     open_bag,
@@ -57,7 +57,7 @@ class RawBagWriter:
             raise ValueError(f"bag {self.path} is closed")
         cid = self._ids[topic]
         self._sequence[cid] += 1  # MCAP sequence: per channel from 1, so gaps would show
-        header = _MESSAGE_HEADER.pack(0x05, _MESSAGE_HEADER.size - 9 + len(data), cid,
+        header = MESSAGE_HEADER.pack(0x05, MESSAGE_HEADER.size - 9 + len(data), cid,
                                       self._sequence[cid] % 2**32, log_time_ns, log_time_ns)
         times, offsets = self._index[cid]
         times.append(log_time_ns)

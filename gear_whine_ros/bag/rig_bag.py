@@ -51,6 +51,7 @@ from rosbags.typesys.store import Typestore
 
 from gear_whine_ros import __version__
 from gear_whine_ros.bag.bag_reader import read_bag
+from gear_whine_ros.bag.mcap_reader import MESSAGE_HEADER
 from gear_whine_ros.errors import InputFileError
 from gear_whine_ros.topics import (
     DRIVE_TORQUE,
@@ -386,19 +387,15 @@ def _tick_values(b: TickBatch) -> dict[str, dict[str, np.ndarray]]:
 
 # --------------------------------------------------------------------------- MCAP bulk path
 
-# An MCAP Message record: opcode 0x05, uint64 record length, then channel_id u16,
-# sequence u32, log_time u64, publish_time u64 and the message data (MCAP spec).
-_MESSAGE_HEADER = struct.Struct("<BQHIQQ")
-
 
 def _record_template(cid: int, template: CdrTemplate) -> bytes:
-    length = _MESSAGE_HEADER.size - 9 + len(template.data)
-    return _MESSAGE_HEADER.pack(0x05, length, cid, 0, 0, 0) + template.data
+    length = MESSAGE_HEADER.size - 9 + len(template.data)
+    return MESSAGE_HEADER.pack(0x05, length, cid, 0, 0, 0) + template.data
 
 
 def _record_dtype(template: CdrTemplate, base: int, itemsize: int) -> np.dtype:
     """Dtype over a tick row: MCAP record header fields plus the CDR template's fields."""
-    cdr = template.dtype(base + _MESSAGE_HEADER.size, itemsize)
+    cdr = template.dtype(base + MESSAGE_HEADER.size, itemsize)
     fields = cast(Mapping[str, tuple[np.dtype, int]], cdr.fields)
     names = ["sequence", "log_time", "publish_time", *fields]
     formats = ["<u4", "<u8", "<u8", *(fields[n][0] for n in fields)]
@@ -489,18 +486,34 @@ def _seal(path: Path) -> None:
 
     With both CRCs (and the chunks'), a reader detects any damaged byte of the file.
     rosbags puts the data-end record right before the summary the footer points at.
+    The file is read back in blocks: a long recording need not fit in memory twice.
     """
     with path.open("r+b") as f:
-        buf = f.read()
-        footer = len(buf) - 8 - 29  # footer record (9 + 20 bytes), then the magic
-        op, length, summary_start = struct.unpack_from("<BQQ", buf, footer)
+        size = f.seek(0, 2)
+        footer = size - 8 - 29  # footer record (9 + 20 bytes), then the magic
+        f.seek(footer)
+        op, length, summary_start = struct.unpack("<BQQ", f.read(17))
         data_end = summary_start - 13
-        if (op, length) != (0x02, 20) or buf[data_end : data_end + 9] != b"\x0f" + _U64_4:
+        f.seek(data_end)
+        if (op, length) != (0x02, 20) or f.read(9) != b"\x0f" + _U64_4:
             raise RuntimeError(f"{path}: unexpected MCAP layout from rosbags, cannot seal")
+        data_crc = _crc_of(f, 0, data_end)
         f.seek(data_end + 9)
-        f.write(struct.pack("<I", zlib.crc32(buf[:data_end])))
+        f.write(struct.pack("<I", data_crc))
+        summary_crc = _crc_of(f, summary_start, footer + 9 + 16)  # after the data CRC is in
         f.seek(footer + 9 + 16)
-        f.write(struct.pack("<I", zlib.crc32(buf[summary_start : footer + 9 + 16])))
+        f.write(struct.pack("<I", summary_crc))
+
+
+def _crc_of(f, start: int, end: int, block: int = 2**22) -> int:
+    """CRC-32 of bytes start..end of an open file."""
+    f.seek(start)
+    crc = 0
+    while start < end:
+        data = f.read(min(block, end - start))
+        crc = zlib.crc32(data, crc)
+        start += len(data)
+    return crc
 
 
 _U64_4 = struct.pack("<Q", 4)

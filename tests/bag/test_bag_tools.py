@@ -4,6 +4,7 @@ against independent readers (the mcap library, rosbags)."""
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import subprocess
 import sys
@@ -20,18 +21,23 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from gear_whine_ros.bag.bag_info import info
 from gear_whine_ros.bag.bag_reader import read_bag
 from gear_whine_ros.bag.mcap_reader import read_mcap
+from gear_whine_ros.bag.raw_writer import RawBagWriter
 from gear_whine_ros.bag.repair import repair
 from gear_whine_ros.bag.rig_bag import TYPESTORE, read_rig_bag
 from gear_whine_ros.errors import InputFileError
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.simulate import simulate
+from gear_whine_ros.topics import TOPICS_BY_NAME
+
+
+def _simulated(path: Path, duration: float = 0.15) -> Path:
+    simulate(RigParameters(), duration, out=path, progress=False)
+    return path
 
 
 @pytest.fixture(scope="module")
 def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    path = tmp_path_factory.mktemp("tools") / "rig"
-    simulate(RigParameters(), 0.15, out=path, progress=False)
-    return path
+    return _simulated(tmp_path_factory.mktemp("tools") / "rig")
 
 
 def _independent_count(mcap: Path) -> tuple[int, int]:
@@ -68,7 +74,7 @@ def test_repair_of_a_cut_bag_keeps_every_complete_chunk(bag: Path, tmp_path: Pat
     (cut / "rig.mcap").write_bytes(data[: int(len(data) * keep)])
     salvage = read_mcap(cut / "rig.mcap", strict=False)
     text, complete = info(cut)
-    assert not complete and "INCOMPLETE" in text and "bag repair" in text
+    assert not complete and "NOT INTACT" in text and "bag repair" in text
     with pytest.raises(InputFileError, match="repair"):
         read_rig_bag(cut)
     result = repair(cut)
@@ -140,7 +146,19 @@ def test_wrong_types_missing_topics_and_empty_bags_are_one_line_errors(tmp_path:
     empty = tmp_path / "empty"
     with Writer(empty, version=9, storage_plugin=StoragePlugin.MCAP):
         pass
-    for path, message in ((wrong, "missing topic"), (empty, "empty")):
+    # Every topic there, one of them of another type.
+    mistyped = tmp_path / "mistyped"
+    source = read_bag(_simulated(tmp_path / "source"))
+    specs = {t: TOPICS_BY_NAME[t] for t in source.topic_names}
+    specs["/drive/torque_ripple"] = dataclasses.replace(
+        specs["/drive/torque_ripple"], msgtype="geometry_msgs/msg/AccelStamped")
+    with RawBagWriter(mistyped, tuple(specs.values())) as writer:
+        for i in range(len(source.data)):
+            writer.write(source.topic_names[source.topic_of[i]], int(source.time_ns[i]),
+                         source.data[i])
+    for path, message in ((wrong, "missing topic"), (empty, "empty"),
+                          (mistyped, "/drive/torque_ripple is geometry_msgs/msg/AccelStamped, "
+                                     "not geometry_msgs/msg/WrenchStamped")):
         run = subprocess.run([sys.executable, "-m", "gear_whine_ros", "analyze", str(path)],
                              capture_output=True, text=True, timeout=120, check=False)
         assert run.returncode == 2
@@ -165,3 +183,70 @@ def test_bag_info_and_repair_commands(bag: Path, tmp_path: Path) -> None:
     counts = np.array([int(line.split("Count: ")[1].split(" ")[0])
                        for line in after.stdout.splitlines() if "Count:" in line])
     assert len(counts) == 9 and np.all(counts == counts[0]) and counts[0] > 0
+
+
+def test_repair_skips_a_damaged_chunk_and_keeps_the_chunks_after_it(bag: Path,
+                                                                   tmp_path: Path) -> None:
+    damaged = tmp_path / "damaged"
+    shutil.copytree(bag, damaged)
+    m = read_mcap(bag / "rig.mcap")
+    second = m.chunks[1]
+    data = bytearray((bag / "rig.mcap").read_bytes())
+    data[second.start + second.length // 2] ^= 0x55  # inside its compressed records
+    (damaged / "rig.mcap").write_bytes(bytes(data))
+    with pytest.raises(InputFileError, match="chunk"):
+        read_bag(damaged)
+    result = repair(damaged)
+    lost = second.last - second.first
+    assert result.messages == len(m.data) - lost
+    repaired = read_bag(damaged)
+    original = read_bag(bag)
+    assert set(repaired.time_ns.tolist()) < set(original.time_ns.tolist())
+    assert repaired.time_ns.max() == original.time_ns.max()  # the chunks after it are there
+    assert "rig.mcap" in result.repaired and "metadata.yaml" in result.repaired
+    assert (damaged / "rig.mcap.orig").exists() and (damaged / "metadata.yaml.orig").exists()
+    assert _independent_count(damaged / "rig.mcap") == (len(repaired.data), len(repaired.data))
+
+
+def test_indexes_are_checked_against_the_data_without_crcs(tmp_path: Path) -> None:
+    # rosbags' own writer computes no CRCs: the indexes must still agree with the data.
+    plain = tmp_path / "plain"
+    with Writer(plain, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/chatter", "std_msgs/msg/String", typestore=TYPESTORE)
+        raw = TYPESTORE.serialize_cdr(TYPESTORE.types["std_msgs/msg/String"](data="x" * 3000),
+                                      "std_msgs/msg/String")
+        for k in range(1000):  # several chunks of 1 MiB
+            w.write(conn, k, raw)
+    m = read_mcap(plain / "plain.mcap")
+    assert len(m.chunks) >= 2
+    data = (plain / "plain.mcap").read_bytes()
+    # The chunk index of the second chunk points one byte off.
+    import struct
+
+    target = struct.pack("<Q", m.chunks[1].start)
+    at = data.rindex(target)  # in the summary's chunk index
+    (plain / "plain.mcap").write_bytes(data[:at] + struct.pack("<Q", m.chunks[1].start + 1)
+                                       + data[at + 8 :])
+    with pytest.raises(InputFileError, match="chunk index does not match"):
+        read_bag(plain)
+    assert repair(plain).repaired  # rebuilt with indexes that match
+    assert len(read_bag(plain).data) == 1000
+
+
+def test_a_chunk_that_decompresses_beyond_its_stated_size_is_refused(tmp_path: Path) -> None:
+    import struct
+    import zlib
+
+    import zstandard
+
+    from gear_whine_ros.bag.repair import _record, _string
+
+    big = zstandard.ZstdCompressor().compress(b"\0" * 50_000_000)  # a few kB, 50 MB inside
+    chunk = (struct.pack("<QQQI", 0, 0, 100, 0) + _string("zstd")
+             + struct.pack("<Q", len(big)) + big)
+    header = _record(0x01, _string("ros2") + _string("test"))
+    body = b"\x89MCAP0\r\n" + header + _record(0x06, chunk)
+    path = tmp_path / "bomb.mcap"
+    path.write_bytes(body + _record(0x0F, struct.pack("<I", zlib.crc32(body))))
+    with pytest.raises(InputFileError, match="decompresses to more than 100 bytes"):
+        read_mcap(path)

@@ -31,6 +31,7 @@ REPO = Path(__file__).resolve().parents[2]
 DOMAINS = {"test_sigint_gives_a_complete_bag_with_every_message": 185,
            "test_sigkill_then_repair_recovers_every_closed_chunk": 186,
            "test_a_full_disk_stops_the_recorder_cleanly_keeping_what_it_wrote": 187}
+DOMAIN_UNWRITABLE = 188
 TIMEOUT = 30.0
 CHUNK_PERIOD = 0.2  # [s] the recorder's chunk_period here
 PERIOD_NS = 100_000  # stamps of the published messages: 10 kHz
@@ -49,7 +50,8 @@ def context(request: pytest.FixtureRequest):
         node.destroy_node()
 
 
-def _start_recorder(out: Path, limit_bytes: int | None = None) -> subprocess.Popen:
+def _start_recorder(out: Path, limit_bytes: int | None = None,
+                    domain: int | None = None) -> subprocess.Popen:
     """The recorder as a process; `limit_bytes`: its files may not grow beyond that."""
     # The child sets its own limit before it starts (no preexec_fn: rclpy has threads).
     start = ("import resource, runpy, sys; "
@@ -59,7 +61,8 @@ def _start_recorder(out: Path, limit_bytes: int | None = None) -> subprocess.Pop
              if limit_bytes else
              "import runpy; runpy.run_module('gear_whine_ros.recorder_node', "
              "run_name='__main__')")
-    env = {**os.environ, "ROS_DOMAIN_ID": os.environ.get("ROS_DOMAIN_ID", "188"),
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain) if domain is not None
+           else os.environ["ROS_DOMAIN_ID"],  # the context fixture's
            "PYTHONPATH": str(REPO),
            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     return subprocess.Popen(
@@ -124,7 +127,7 @@ def test_sigkill_then_repair_recovers_every_closed_chunk(context, tmp_path: Path
     stamps = _stamps(out)
     print(f"killed: {len(salvage.data)} messages in {len(salvage.chunks)} closed chunks, "
           f"{len(stamps)} after repair, of {len(sent)} sent")
-    assert result.repaired == ["bag.mcap"]
+    assert result.repaired == ["bag.mcap", "metadata.yaml"]
     assert len(stamps) == len(salvage.data)  # every message of every closed chunk
     # All sent more than a chunk period (plus margin) before the kill are in closed chunks.
     early = sum(1 for t in sent if t < killed_at - 2 * CHUNK_PERIOD - 0.3)
@@ -152,7 +155,7 @@ def test_a_full_disk_stops_the_recorder_cleanly_keeping_what_it_wrote(context,
 
 def test_an_unwritable_output_is_refused_at_start(tmp_path: Path) -> None:
     for out in (tmp_path / "no" / "such" / "dir", Path("/proc/gear_whine_bag")):
-        rec = _start_recorder(out)
+        rec = _start_recorder(out, domain=DOMAIN_UNWRITABLE)
         _, err = rec.communicate(timeout=TIMEOUT)
         assert rec.returncode == 2
         assert len(err.strip().splitlines()) == 1 and "bag" in err, err

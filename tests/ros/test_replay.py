@@ -8,8 +8,11 @@ from __future__ import annotations
 
 import json
 import os
+import signal
+import struct
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +28,7 @@ from gear_whine_ros.simulate import simulate
 
 REPO = Path(__file__).resolve().parents[2]
 LISTENER = Path(__file__).with_name("bag_listener.py")
-DOMAIN_REPLAY, DOMAIN_STANDARD = 182, 183
+DOMAIN_REPLAY, DOMAIN_STANDARD, DOMAIN_LOOP = 182, 183, 184
 TIMEOUT = 90.0  # [s] bound of every process of these tests
 TOPICS = {"/rig/encoder": "sensor_msgs/msg/JointState",
           "/rig/gear_bearing/imu": "sensor_msgs/msg/Imu"}
@@ -144,6 +147,44 @@ def test_replay_of_a_standard_rosbag2_mcap_file_with_remap_and_clock(tmp_path: P
     for bag_topic, topic in (("/chatter", "/talk"), ("/imu", "/imu")):
         expected = [bag.data[i] for i in bag.indices(bag_topic)]
         assert _same([d for name, d, _ in got if name == topic], expected)
-    clocks = [t for name, _, t in got if name == "/clock"]
+    clocks = [bytes.fromhex(d) for name, d, _ in got if name == "/clock"]
     assert len(clocks) == pytest.approx(200 * 0.49, rel=0.25)  # 0.49 s of bag at 200 Hz
+    seconds, nanoseconds = np.array([struct.unpack_from("<iI", c, 4) for c in clocks]).T
+    clock_ns = seconds.astype(np.int64) * 1_000_000_000 + nanoseconds
+    assert np.all(np.diff(clock_ns) >= 0)  # bag time, never backwards
+    assert clock_ns[0] == pytest.approx(bag.time_ns[0], abs=20e6)
+    assert clock_ns[-1] == pytest.approx(bag.time_ns[-1], abs=20e6)
+
+
+def test_replay_loops_until_sigint_and_stops_promptly(rig_bag: Path) -> None:
+    # Rate 50: far behind schedule (Python cannot publish 900 k messages/s), so the
+    # stop request must be seen between messages, not only while waiting.
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gear_whine_ros", "replay", str(rig_bag), "--rate", "50",
+         "--loop", "--wait-for-subscribers", "0"],
+        env=_env(DOMAIN_LOOP), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(4.0)
+        assert proc.poll() is None  # still looping
+        proc.send_signal(signal.SIGINT)  # the process this test started, by its PID
+        stopped_at = time.monotonic()
+        out, err = proc.communicate(timeout=TIMEOUT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    assert time.monotonic() - stopped_at < 3.0
+    passes = int(out.split(" pass(es)")[0].rsplit("(", 1)[1])
+    assert passes >= 1, out
+
+
+def test_a_replay_with_nothing_to_play_is_a_one_line_error(rig_bag: Path) -> None:
+    run = subprocess.run([sys.executable, "-m", "gear_whine_ros", "replay", str(rig_bag),
+                          "--start-offset", "100"], env=_env(DOMAIN_LOOP), capture_output=True,
+                         text=True, timeout=TIMEOUT, check=False)
+    assert run.returncode == 2
+    assert run.stderr.strip().splitlines() == [
+        "gear-whine replay: error: nothing to replay: the bag holds no message of the chosen "
+        "topics in the chosen time range"]
 
