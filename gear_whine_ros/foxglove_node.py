@@ -22,7 +22,6 @@ from __future__ import annotations
 import sys
 import time
 
-import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -30,6 +29,7 @@ from gear_whine_ros.foxglove_bridge import FoxgloveBridge, FoxgloveOptions
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.parameters import declare
 from gear_whine_ros.ros.runtime import SPIN_STEP, run_node
+from gear_whine_ros.ros.taps import Taps
 from gear_whine_ros.topics import TOPICS
 
 # Newest message only, no resends: the view samples, it never holds the rig back.
@@ -45,23 +45,18 @@ class FoxgloveNode(Node):
         super().__init__("foxglove_node", **kwargs)
         self.options = declare(self, FoxgloveOptions)
         self.bridge = FoxgloveBridge(self.options.port)
-        # Like the recorder's taps: a node no executor spins; the loop takes the newest
-        # message of each topic itself, so no callback runs per message.
-        self.taps = rclpy.create_node("foxglove_node_taps", context=self.context,
-                                      use_global_arguments=False,
-                                      start_parameter_services=False)
-        self.live = {spec.name: self.taps.create_subscription(
-                         messages.message_class(spec.msgtype), spec.name, _never_called,
-                         LIVE_QOS, raw=True)
-                     for spec in TOPICS}
-        print(f"foxglove_node: live view on {self.bridge.url} ({len(self.live)} topics, "
+        # Like the recorder's: the loop takes the newest message of each topic itself.
+        self.live = Taps(self, "foxglove_node_taps",
+                         {spec.name: (messages.message_class(spec.msgtype), LIVE_QOS)
+                          for spec in TOPICS})
+        print(f"foxglove_node: live view on {self.bridge.url} ({len(TOPICS)} topics, "
               f"at most {self.options.max_rate:g} messages/s each)", flush=True)
 
     def take(self) -> int:
         """Forward the newest message of each topic, if one came; how many were sent."""
         sent = 0
-        for name, sub in self.live.items():
-            got = sub.handle.take_message(sub.msg_type, True)
+        for name in self.live.subscriptions:
+            got = self.live.take(name)
             if got is not None and self.bridge.forward(name, got[0]):
                 sent += 1
         return sent
@@ -79,12 +74,8 @@ class FoxgloveNode(Node):
 
     def destroy_node(self) -> None:
         self.bridge.close()
-        self.taps.destroy_node()
+        self.live.destroy()
         super().destroy_node()
-
-
-def _never_called(_: bytes) -> None:  # the taps node is never spun (FoxgloveNode.take)
-    raise AssertionError("live-view taps are taken, not delivered")
 
 
 def main(args: list[str] | None = None) -> int:

@@ -25,7 +25,6 @@ import time
 from array import array
 from collections import deque
 
-import rclpy
 from rclpy.node import Node
 from std_msgs.msg import Int64
 
@@ -34,6 +33,7 @@ from gear_whine_ros.errors import InputFileError, ParameterError
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.parameters import declare_value
 from gear_whine_ros.ros.runtime import qos, run_node
+from gear_whine_ros.ros.taps import Taps
 from gear_whine_ros.ros.wire import SENSOR_TOPICS, stamp_of
 from gear_whine_ros.topics import (
     DRIVE_TORQUE,
@@ -86,17 +86,10 @@ class RecorderNode(Node):
                                                   qos(RECORDER_PROGRESS))
         self.progress = -1
         self.progress_sent_at = 0.0
-        # The recording subscriptions live on a node of their own that no executor spins:
-        # the loop takes their messages itself, all that have arrived, every POLL seconds.
-        # Delivered one callback each, a message cost ~35 us of executor overhead here.
-        self.taps = rclpy.create_node("recorder_node_taps", context=self.context,
-                                      use_global_arguments=False,
-                                      start_parameter_services=False)
-        self.subscriptions_to_record = {
-            spec.name: self.taps.create_subscription(
-                messages.message_class(spec.msgtype), spec.name, _never_called, qos(spec),
-                raw=True)
-            for spec in specs.values()}
+        # The loop takes the recorded messages itself, all that have arrived, every POLL s.
+        self.taps = Taps(self, "recorder_node_taps",
+                         {spec.name: (messages.message_class(spec.msgtype), qos(spec))
+                          for spec in specs.values()})
 
     def weights_stamp(self, sent_ns: int) -> int:
         """The stamp of the ripple its node published last before these weights."""
@@ -152,12 +145,11 @@ class RecorderNode(Node):
 
     def take(self) -> int:
         """Record every message that has arrived on the recorded topics; how many."""
-        return sum(self.take_topic(name) for name in self.subscriptions_to_record)
+        return sum(self.take_topic(name) for name in self.taps.subscriptions)
 
     def take_topic(self, name: str) -> int:
-        sub = self.subscriptions_to_record[name]
         taken = 0
-        while (got := sub.handle.take_message(sub.msg_type, True)) is not None:
+        while (got := self.taps.take(name)) is not None:
             self.on_message(name, got[0], got[1].get("source_timestamp", 0))
             taken += 1
         return taken
@@ -202,12 +194,8 @@ class RecorderNode(Node):
 
     def destroy_node(self) -> None:
         self.writer.close()  # also on an error: what was recorded stays readable
-        self.taps.destroy_node()
+        self.taps.destroy()
         super().destroy_node()
-
-
-def _never_called(_: bytes) -> None:  # the taps node is never spun (RecorderNode.take)
-    raise AssertionError("recorder taps are taken, not delivered")
 
 
 def main(args: list[str] | None = None) -> int:

@@ -217,6 +217,7 @@ class _Parser:
         self.summary_records: list[tuple[int, int]] = []  # (offset, opcode)
         self.chunk_indexes: list[tuple] = []  # (offset, the chunk index's fields)
         self.summary_offsets: list[tuple[int, int, int, int]] = []  # (offset, group, start, len)
+        self.indexed: tuple | None = None  # the chunk whose indexes are being checked
 
     def problem(self, exc: McapError) -> None:
         """Strict: the error. Salvage: note it and go on."""
@@ -303,10 +304,14 @@ class _Parser:
         if len(entries) % 16:
             raise McapError(offset, "a message index's entries are not (time, offset) pairs")
         index = np.frombuffer(entries, dtype="<u8").reshape(-1, 2)
-        a, b = chunk.first, chunk.last
-        mine = np.asarray(self.out.channel_ids[a:b]) == cid
-        times = np.asarray(self.out.log_times[a:b], dtype=np.uint64)[mine]
-        offsets = np.asarray(self.out.offsets[a:b], dtype=np.uint64)[mine]
+        if self.indexed is None or self.indexed[0] is not chunk:  # once per chunk
+            a, b = chunk.first, chunk.last
+            self.indexed = (chunk, np.asarray(self.out.channel_ids[a:b]),
+                            np.asarray(self.out.log_times[a:b], dtype=np.uint64),
+                            np.asarray(self.out.offsets[a:b], dtype=np.uint64))
+        _, cids, all_times, all_offsets = self.indexed
+        mine = cids == cid
+        times, offsets = all_times[mine], all_offsets[mine]
         order = np.argsort(index[:, 1], kind="stable")
         if not (np.array_equal(index[order, 1], offsets)
                 and np.array_equal(index[order, 0], times)):

@@ -404,7 +404,28 @@ def _record_dtype(template: CdrTemplate, base: int, itemsize: int) -> np.dtype:
 
 
 class _BulkMcapStorage(McapWriter):
-    """rosbags' MCAP storage plus appending many pre-built message records at once."""
+    """rosbags' MCAP storage plus appending many pre-built message records at once.
+
+    Schemas and channels go into the data section before any chunk (rosbags puts them
+    in the first chunk), handed to the OS at once: a file whose first chunk is cut off
+    or damaged still says what its later chunks hold.
+    """
+
+    def add_msgtype(self, connection: Connection) -> None:
+        chunk_bio, self.chunk.bio = self.chunk.bio, self.bio  # rosbags writes to chunk.bio
+        try:
+            super().add_msgtype(connection)
+        finally:
+            self.chunk.bio = chunk_bio
+        self.bio.flush()
+
+    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
+        chunk_bio, self.chunk.bio = self.chunk.bio, self.bio
+        try:
+            super().add_connection(connection, offered_qos_profiles)
+        finally:
+            self.chunk.bio = chunk_bio
+        self.bio.flush()
 
     @property
     def pending_bytes(self) -> int:

@@ -167,3 +167,40 @@ def test_the_cli_reports_a_corrupt_bag_in_one_line_with_exit_2(original, tmp_pat
         assert run.returncode == 2, run.stderr
         assert len(run.stderr.strip().splitlines()) == 1 and "Traceback" not in run.stderr
         assert "repair" in run.stderr
+
+
+REPAIR_CASES = 120
+
+
+def test_repair_and_info_of_mutated_bags_end_in_a_clean_error_or_an_intact_bag(
+        original, tmp_path: Path) -> None:
+    from gear_whine_ros.bag.bag_info import info
+    from gear_whine_ros.bag.bag_reader import read_bag
+    from gear_whine_ros.bag.repair import repair
+
+    bag, _ = original
+    mcap = (bag / "rig.mcap").read_bytes()
+    rng = random.Random(SEED + 2)
+    outcomes: dict[str, int] = {}
+    for i in range(REPAIR_CASES):
+        mutated = bytearray(mcap)
+        if i % 2:
+            mutated = mutated[: rng.randrange(len(mcap))]
+        for _ in range(rng.randrange(1, 4)):
+            if mutated:
+                mutated[rng.randrange(len(mutated))] ^= rng.randrange(1, 256)
+        case = _mutant(bag, tmp_path / f"repair{i}", "rig.mcap", bytes(mutated))
+        for name, tool in (("info", info), ("repair", repair)):
+            try:
+                tool(case)
+            except InputFileError as exc:
+                assert "\n" not in str(exc)
+                result = "clean error"
+            else:
+                result = "ok"
+            outcomes[f"{name}: {result}"] = outcomes.get(f"{name}: {result}", 0) + 1
+        if result == "ok":
+            read_bag(case)  # a repair that succeeds leaves an intact bag
+        shutil.rmtree(case)
+    print(f"\nrepair fuzz: {REPAIR_CASES} mutated bags: {outcomes}")
+    assert outcomes.get("repair: ok", 0) > REPAIR_CASES // 2  # most damage is repairable
