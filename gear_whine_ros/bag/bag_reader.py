@@ -9,6 +9,7 @@ Only MCAP storage is read; a sqlite3 bag is refused with a sentence saying so.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -70,6 +71,11 @@ class Bag:
         return np.flatnonzero(self.topic_of == self.topic_names.index(topic))
 
 
+def natural_order(path: Path) -> list:
+    """Sort key: bag_2.mcap before bag_10.mcap (rosbag2 numbers its split files)."""
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", path.name)]
+
+
 def _load_metadata(path: Path) -> dict:
     try:
         info = yaml.safe_load(path.read_text(encoding="utf-8"))
@@ -99,7 +105,7 @@ def bag_files(path: Path, strict: bool = True) -> tuple[list[Path], dict | None]
             raise InputFileError(
                 f"{path}: no {METADATA}: not a rosbag2 bag, or its recorder did not finish "
                 f"(`gear-whine bag repair {path}` rebuilds it)")
-        files = sorted(path.glob("*.mcap"))
+        files = sorted(path.glob("*.mcap"), key=natural_order)
         if not files:
             raise InputFileError(f"{path}: no {METADATA} and no .mcap file: not a bag")
         return files, None

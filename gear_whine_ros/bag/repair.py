@@ -17,7 +17,6 @@ replaced is kept beside it as ``<name>.orig`` (``.orig.1``, ... if that exists).
 from __future__ import annotations
 
 import os
-import re
 import struct
 import zlib
 from dataclasses import dataclass
@@ -27,7 +26,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from gear_whine_ros.bag.bag_reader import METADATA, bag_files, combine, read_bag
+from gear_whine_ros.bag.bag_reader import (
+    METADATA,
+    bag_files,
+    combine,
+    natural_order,
+    read_bag,
+)
 from gear_whine_ros.bag.mcap_reader import MAGIC, McapFile, read_mcap
 from gear_whine_ros.errors import InputFileError
 
@@ -150,11 +155,6 @@ def _replace(path: Path, content: bytes) -> None:
     os.replace(fresh, path)
 
 
-def _natural(path: Path) -> list:
-    """bag_2.mcap before bag_10.mcap (rosbag2 numbers its split files)."""
-    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", path.name)]
-
-
 def metadata_text(bag_dir: Path, files: list[Path]) -> str:
     """A rosbag2 (version 9) metadata.yaml for MCAP files that read strictly."""
     scans = [read_mcap(f) for f in files]
@@ -196,7 +196,7 @@ def _files(path: Path) -> list[Path]:
     except InputFileError:
         if not path.is_dir():
             raise
-        files = sorted(path.glob("*.mcap"), key=_natural)
+        files = sorted(path.glob("*.mcap"), key=natural_order)
         if not files:
             raise InputFileError(f"{path}: no .mcap file: not a bag") from None
         return files
