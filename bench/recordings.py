@@ -1,6 +1,6 @@
 """Benchmarks of recordings (issue 5): recorder throughput, analysis time.
 
-  python bench/recordings.py recorder [--seconds 5] [--rates 1000 2000 3000 4000 0]
+  python bench/recordings.py recorder [--seconds 5] [--rates 1000 2000 4000 6000 8000 0]
   python bench/recordings.py analyze [--seconds 10]
 
 recorder: recorder_node in its own process; this process publishes the rig's nine
@@ -121,7 +121,7 @@ def analyze(seconds: float) -> None:
         t2 = time.perf_counter()
     print(f"gear-whine analyze, {seconds:g} s at 10 kHz ({size / 2**20:.1f} MiB): {wall:.2f} s "
           f"wall (target < 5 s for 10 s) {'met' if wall < 5 or seconds != 10 else 'NOT met'}")
-    print(f"  in-process: read + decode {t1 - t0:.2f} s, analysis {t2 - t1:.2f} s")
+    print(f"  in-process: read + decode {t1 - t0:.2f} s, analysis {t2 - t1:.3f} s")
 
 
 def main() -> None:
@@ -129,7 +129,7 @@ def main() -> None:
     sub = parser.add_subparsers(dest="what", required=True)
     r = sub.add_parser("recorder")
     r.add_argument("--seconds", type=float, default=5.0)
-    r.add_argument("--rates", type=float, nargs="+", default=[1000, 2000, 3000, 4000, 0])
+    r.add_argument("--rates", type=float, nargs="+", default=[1000, 2000, 4000, 6000, 8000, 0])
     a = sub.add_parser("analyze")
     a.add_argument("--seconds", type=float, default=10.0)
     args = parser.parse_args()
