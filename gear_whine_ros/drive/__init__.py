@@ -1,0 +1,1 @@
+"""Real-drive torque sinks, their safety guard and emulated drives (no ROS)."""

@@ -1,0 +1,172 @@
+"""ODrive CANSimple over python-can: the frames (from the repo's DBC), the torque sink, and
+an emulated ODrive for tests and demos (no ROS).
+
+Frames are described by `config/can/odrive_cansimple.dbc` (cantools), for node id 0;
+a node's CAN id is node_id << 5 | cmd_id. The sink puts the axis in torque control
+and CLOSED_LOOP_CONTROL at start, sends `Set_Input_Torque` (float32 N m) for every
+command through a RippleGuard, and at close sends zero torque, then IDLE. The
+emulated drive is what the far side of the bus does with those frames, including the
+ODrive's own watchdog (no torque frame within its timeout: zero torque, as the
+firmware's axis watchdog would).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import can
+import cantools
+
+from gear_whine_ros.drive.ripple_guard import RippleGuard
+from gear_whine_ros.errors import InputFileError, ParameterError
+
+DBC = Path(__file__).resolve().parents[2] / "config" / "can" / "odrive_cansimple.dbc"
+NODE_IDS = range(0, 64)  # 6 bits of the CAN id
+AXIS_IDLE, AXIS_CLOSED_LOOP = 1, 8
+TORQUE_CONTROL, PASSTHROUGH = 1, 1
+
+
+def load_dbc(path: str | Path = DBC) -> cantools.database.can.Database:
+    """The DBC, or an InputFileError naming the file."""
+    path = Path(path)
+    try:
+        db = cantools.database.load_file(str(path))
+    except FileNotFoundError:
+        raise InputFileError(f"DBC file not found: {path}") from None
+    except Exception as exc:  # cantools' parse errors: the file is not a usable DBC
+        raise InputFileError(f"DBC file {path}: {' '.join(str(exc).split())}") from None
+    for name in ("Set_Input_Torque", "Set_Axis_State", "Set_Controller_Mode", "Heartbeat"):
+        try:
+            db.get_message_by_name(name)
+        except KeyError:
+            raise InputFileError(f"DBC file {path}: no message {name}") from None
+    return db
+
+
+@dataclass(frozen=True)
+class OdriveFrames:
+    """Encoding and decoding the CANSimple frames of one node."""
+
+    node_id: int
+    db: cantools.database.can.Database
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.node_id, int) and self.node_id in NODE_IDS):
+            raise ParameterError(f"ODrive node id {self.node_id!r} is outside 0-63")
+
+    def frame(self, name: str, **signals: float) -> can.Message:
+        message = self.db.get_message_by_name(name)
+        return can.Message(arbitration_id=self.node_id << 5 | message.frame_id,
+                           data=message.encode(signals), is_extended_id=False)
+
+    def decode(self, msg: can.Message) -> tuple[str, dict] | None:
+        """(message name, signals) of a frame for this node, else None."""
+        if msg.is_extended_id or msg.arbitration_id >> 5 != self.node_id:
+            return None
+        try:
+            message = self.db.get_message_by_frame_id(msg.arbitration_id & 0x1F)
+            return message.name, message.decode(bytes(msg.data), decode_choices=False)
+        except (KeyError, ValueError, cantools.database.errors.DecodeError):
+            return None
+
+
+def open_bus(interface: str, channel: str, **kwargs: object) -> can.BusABC:
+    """A python-can bus, or a ParameterError saying why not (unknown interface, ...)."""
+    if interface not in can.interfaces.VALID_INTERFACES:
+        raise ParameterError(f"CAN interface {interface!r} is not one of python-can's "
+                             f"({', '.join(sorted(can.interfaces.VALID_INTERFACES))})")
+    try:
+        return can.Bus(interface=interface, channel=channel, **kwargs)
+    except (can.CanError, OSError, ImportError, ValueError) as exc:
+        raise ParameterError(f"cannot open CAN bus {interface}:{channel}: "
+                             f"{' '.join(str(exc).split())}") from None
+
+
+class EmulatedOdrive:
+    """The drive's side of the bus: decodes frames as an ODrive would, holds the torque.
+
+    `poll()` takes every frame that has arrived; `torque(now)` is what the motor applies
+    (zero unless CLOSED_LOOP_CONTROL in torque mode and a torque frame came within the
+    watchdog timeout). Torques arrive as float32: what the frame carries, not the float.
+    """
+
+    def __init__(self, bus: can.BusABC, frames: OdriveFrames, watchdog: float = 0.05) -> None:
+        self.bus, self.frames, self.watchdog = bus, frames, watchdog
+        self.axis_state = AXIS_IDLE
+        self.control_mode = 0
+        self.setpoint = 0.0
+        self.setpoint_at = -math.inf
+        self.frames_received = 0
+
+    def poll(self, now: float) -> None:
+        while (msg := self.bus.recv(timeout=0.0)) is not None:
+            got = self.frames.decode(msg)
+            if got is None:
+                continue
+            self.frames_received += 1
+            name, signals = got
+            if name == "Set_Axis_State":
+                self.axis_state = int(signals["Axis_Requested_State"])
+            elif name == "Set_Controller_Mode":
+                self.control_mode = int(signals["Control_Mode"])
+            elif name == "Set_Input_Torque" and math.isfinite(signals["Input_Torque"]):
+                self.setpoint, self.setpoint_at = float(signals["Input_Torque"]), now
+
+    def torque(self, now: float) -> float:
+        active = (self.axis_state == AXIS_CLOSED_LOOP and self.control_mode == TORQUE_CONTROL
+                  and now - self.setpoint_at <= self.watchdog)
+        return self.setpoint if active else 0.0
+
+    def heartbeat(self) -> None:
+        self.bus.send(self.frames.frame("Heartbeat", Axis_Error=0, Axis_State=self.axis_state,
+                                        Procedure_Result=0, Trajectory_Done_Flag=0))
+
+
+class OdriveSink:
+    """The FxLMS torque sink for an ODrive: commands in, guarded CANSimple frames out.
+
+    `send(stamp_ns, torque)` takes a controller command (fresh inputs behind it);
+    `service(now)` sends one `Set_Input_Torque` frame with the guarded command and is
+    called at the bus's frame rate by the node's timer (the drive's watchdog wants a
+    steady stream, and the guard must fade out even when no command comes). `close()`
+    sends zero torque, then IDLE.
+    """
+
+    def __init__(self, bus: can.BusABC, frames: OdriveFrames, guard: RippleGuard,
+                 clock=time.monotonic) -> None:
+        self.bus, self.frames, self.guard, self.clock = bus, frames, guard, clock
+        self.latest: float | None = None
+        self.sent = 0
+        self.closed = False
+        bus.send(frames.frame("Set_Controller_Mode", Control_Mode=TORQUE_CONTROL,
+                              Input_Mode=PASSTHROUGH))
+        bus.send(frames.frame("Set_Input_Torque", Input_Torque=0.0))
+        bus.send(frames.frame("Set_Axis_State", Axis_Requested_State=AXIS_CLOSED_LOOP))
+
+    def send(self, stamp_ns: int, torque: float) -> None:
+        self.latest = torque
+        self.guard.feed(self.clock())
+
+    def service(self, now: float | None = None) -> float:
+        """Send the frame of `now` [s]; returns the torque it carries [N m]."""
+        if self.closed:
+            return 0.0
+        value = self.guard.command(self.clock() if now is None else now, self.latest)
+        self.bus.send(self.frames.frame("Set_Input_Torque", Input_Torque=value))
+        self.sent += 1
+        return value
+
+    def close(self) -> None:
+        """Zero torque, then IDLE: the drive ends at zero ripple (also after an error)."""
+        if self.closed:
+            return
+        self.closed = True
+        self.guard.zero()
+        try:
+            self.bus.send(self.frames.frame("Set_Input_Torque", Input_Torque=0.0))
+            self.bus.send(self.frames.frame("Set_Axis_State", Axis_Requested_State=AXIS_IDLE))
+        except can.CanError:
+            pass  # the bus is gone: the drive's own watchdog zeroes the torque

@@ -1,0 +1,120 @@
+"""ODrive CANSimple on python-can's virtual bus: the frames, the sink, the emulated drive,
+checked by an independent listener on the same bus decoding with the DBC."""
+
+from __future__ import annotations
+
+import math
+import uuid
+
+import cantools
+import numpy as np
+import pytest
+
+from gear_whine_ros.drive.odrive import (
+    AXIS_CLOSED_LOOP,
+    AXIS_IDLE,
+    DBC,
+    EmulatedOdrive,
+    OdriveFrames,
+    OdriveSink,
+    load_dbc,
+    open_bus,
+)
+from gear_whine_ros.drive.ripple_guard import GuardConfig, RippleGuard
+from gear_whine_ros.errors import InputFileError, ParameterError
+
+NODE = 3
+FRAME = 1e-3
+
+
+@pytest.fixture
+def buses():
+    channel = f"odrive-{uuid.uuid4()}"  # a bus of this test's own
+    opened = [open_bus("virtual", channel) for _ in range(3)]  # sink, drive, listener
+    yield opened
+    for bus in opened:
+        bus.shutdown()
+
+
+def _listen(bus) -> list[tuple[int, bytes]]:
+    got = []
+    while (msg := bus.recv(timeout=0.0)) is not None:
+        got.append((msg.arbitration_id, bytes(msg.data)))
+    return got
+
+
+def test_sink_frames_decode_to_the_commands_and_the_drive_applies_them(buses) -> None:
+    sink_bus, drive_bus, listener = buses
+    frames = OdriveFrames(NODE, load_dbc())
+    now = [0.0]
+    sink = OdriveSink(sink_bus, frames, RippleGuard(GuardConfig(fade_time=1e-3)),
+                      clock=lambda: now[0])
+    drive = EmulatedOdrive(drive_bus, frames)
+    commands = 0.4 * np.sin(2 * math.pi * 600 * np.arange(100) * FRAME + 0.3)
+    sent, applied = [], []
+    for k, y in enumerate(commands):
+        now[0] = k * FRAME
+        sink.send(k, float(y))
+        sent.append(sink.service())
+        drive.poll(now[0])
+        applied.append(drive.torque(now[0]))
+    assert drive.axis_state == AXIS_CLOSED_LOOP
+    # The independent listener: plain cantools on the repo's DBC, its own bus handle.
+    db = cantools.database.load_file(str(DBC))
+    torque_id = NODE << 5 | db.get_message_by_name("Set_Input_Torque").frame_id
+    on_bus = [db.decode_message(frame_id & 0x1F, data)["Input_Torque"]
+              for frame_id, data in _listen(listener) if frame_id == torque_id]
+    on_bus = np.array(on_bus[1:])  # after the zero sent at start
+    step = np.spacing(np.float32(0.4))  # one float32 quantisation step near the peak
+    np.testing.assert_allclose(on_bus, sent, atol=step)
+    np.testing.assert_allclose(applied, on_bus, atol=0)
+    np.testing.assert_allclose(sent[5:], commands[5:], atol=step)  # after the fade in
+
+
+def test_close_sends_zero_then_idle_and_nan_never_reaches_the_bus(buses) -> None:
+    sink_bus, drive_bus, listener = buses
+    frames = OdriveFrames(NODE, load_dbc())
+    now = [0.0]
+    sink = OdriveSink(sink_bus, frames, RippleGuard(GuardConfig()), clock=lambda: now[0])
+    drive = EmulatedOdrive(drive_bus, frames)
+    for k in range(60):
+        now[0] = k * FRAME
+        sink.send(k, 0.5 if k < 30 else math.nan)
+        sink.service()
+    sink.close()
+    drive.poll(now[0])
+    decoded = [frames.decode(m) for m in iter(lambda: listener.recv(timeout=0.0), None)]
+    torques = [s["Input_Torque"] for name, s in decoded if name == "Set_Input_Torque"]
+    assert all(math.isfinite(t) for t in torques)
+    assert torques[-1] == 0.0 and decoded[-1] == ("Set_Axis_State",
+                                                  {"Axis_Requested_State": AXIS_IDLE})
+    assert drive.torque(now[0]) == 0.0 and drive.axis_state == AXIS_IDLE
+
+
+def test_the_emulated_drive_zeroes_torque_when_frames_stop(buses) -> None:
+    sink_bus, drive_bus, _ = buses
+    frames = OdriveFrames(NODE, load_dbc())
+    drive = EmulatedOdrive(drive_bus, frames, watchdog=0.05)
+    sink_bus.send(frames.frame("Set_Controller_Mode", Control_Mode=1, Input_Mode=1))
+    sink_bus.send(frames.frame("Set_Axis_State", Axis_Requested_State=AXIS_CLOSED_LOOP))
+    sink_bus.send(frames.frame("Set_Input_Torque", Input_Torque=1.5))
+    drive.poll(0.0)
+    assert drive.torque(0.04) == 1.5
+    assert drive.torque(0.06) == 0.0  # the drive's own watchdog
+    other = OdriveFrames(NODE + 1, frames.db)
+    sink_bus.send(other.frame("Set_Input_Torque", Input_Torque=9.0))  # another node's
+    drive.poll(0.07)
+    assert drive.setpoint == 1.5
+
+
+def test_bad_configuration_is_a_clear_error_at_start(tmp_path) -> None:
+    with pytest.raises(ParameterError, match="not one of python-can's"):
+        open_bus("no_such_interface", "x")
+    with pytest.raises(InputFileError, match="DBC file not found"):
+        load_dbc(tmp_path / "absent.dbc")
+    (tmp_path / "bad.dbc").write_text("this is not a DBC file")
+    with pytest.raises(InputFileError, match="DBC file"):
+        load_dbc(tmp_path / "bad.dbc")
+    for node in (-1, 64, 1.5):
+        with pytest.raises(ParameterError, match="node id"):
+            OdriveFrames(node, load_dbc())
