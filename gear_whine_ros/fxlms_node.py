@@ -22,9 +22,7 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass
-from typing import Protocol
 
-from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -32,6 +30,7 @@ from std_msgs.msg import Float64MultiArray
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
 from gear_whine_ros.control.observer import Observer
 from gear_whine_ros.control.secondary_path import load_secondary_path
+from gear_whine_ros.drive.drive_options import DriveOptions
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file
@@ -39,43 +38,17 @@ from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.messages import message_class
 from gear_whine_ros.ros.parameters import declare, declare_value
 from gear_whine_ros.ros.runtime import qos, run_node
-from gear_whine_ros.ros.wire import MessageReader, TickWire
+from gear_whine_ros.ros.torque_sinks import TorqueSink, make_sink
+from gear_whine_ros.ros.wire import MessageReader
 from gear_whine_ros.topics import (
     ENCODER,
     FXLMS_WEIGHTS,
     GEAR_ANGULAR_ACCEL,
     GEAR_BEARING_IMU,
     PINION_ANGULAR_ACCEL,
-    TORQUE_RIPPLE,
 )
 
 PENDING_TICKS = 100  # half-paired ticks kept while waiting for their partner message
-
-
-class TorqueSink(Protocol):
-    """Where the ripple goes: a ROS topic here, a CAN inverter driver on a real rig."""
-
-    def send(self, stamp_ns: int, torque: float) -> None: ...
-
-    def close(self) -> None:
-        """Leave the drive at zero ripple (shutdown, crash)."""
-
-
-class TopicSink:
-    """The emulated motor's input: /drive/torque_ripple, stamped with the tick."""
-
-    def __init__(self, node: Node) -> None:
-        self.publisher = node.create_publisher(WrenchStamped, TORQUE_RIPPLE.name,
-                                               qos(TORQUE_RIPPLE))
-        self.wire = TickWire()
-
-    def send(self, stamp_ns: int, torque: float) -> None:
-        self.publisher.publish(self.wire.torque(TORQUE_RIPPLE.name, stamp_ns, torque))
-
-    def close(self) -> None:
-        # Nothing to send: the emulated motor (the plant) fades a silent ripple out
-        # itself, and an extra message would break the bag's one message per tick.
-        pass
 
 
 @dataclass
@@ -116,7 +89,8 @@ class FxlmsNode(Node):
                                rig.mesh_frequency)
         (Observer(warm) if observer else warm).update(0.0, 0.0, 0.0)
         self.observer = Observer(self.controller) if observer else None
-        self.sink = sink if sink is not None else TopicSink(self)
+        drive = declare(self, DriveOptions, prefix="drive.")
+        self.sink = sink if sink is not None else make_sink(self, drive, rig.sensor_period)
         self.weights_pub = self.create_publisher(Float64MultiArray, FXLMS_WEIGHTS.name,
                                                  qos(FXLMS_WEIGHTS))
         self.pending: dict[int, _Tick] = {}

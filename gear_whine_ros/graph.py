@@ -16,6 +16,7 @@ from typing import Any
 from gear_whine_ros.config import ROS_PARAMETERS, load_parameter_file
 from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
 from gear_whine_ros.control.pid import PidGains
+from gear_whine_ros.drive.drive_options import DriveOptions
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.plant_options import PlantOptions
@@ -43,7 +44,8 @@ RECORDER = NodeSpec("recorder_node", "gear_whine_ros.recorder_node",
                     frozenset({"output", "chunk_period"}))
 PID = NodeSpec("pid_node", "gear_whine_ros.pid_node", _names(RigParameters, PidGains))
 FXLMS = NodeSpec("fxlms_node", "gear_whine_ros.fxlms_node",
-                 _names(RigParameters, FxlmsConfig) | FXLMS_NODE_OPTIONS)
+                 _names(RigParameters, FxlmsConfig) | FXLMS_NODE_OPTIONS
+                 | {f"drive.{name}" for name in _names(DriveOptions)})
 PLANT = NodeSpec("plant_node", "gear_whine_ros.plant_node", _names(RigParameters, PlantOptions))
 # The optional live view; its parameters are foxglove_bridge.FoxgloveOptions' fields,
 # spelled out so that reading the graph does not load the Foxglove SDK.

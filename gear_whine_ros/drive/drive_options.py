@@ -1,0 +1,74 @@
+"""Where the FxLMS torque goes, and the limits on it: the fxlms_node's `drive.*` parameters.
+
+ROS-free, validated like the rig's parameters. `sink: topic` (the default) is the
+emulated motor's /drive/torque_ripple as before; `sink: odrive` sends ODrive
+CANSimple frames through a RippleGuard to the drive on `interface`/`channel`
+(python-can: `virtual` here, `socketcan` on a rig). With `emulated_drive` the drive's
+far side runs in the node's process on the same virtual bus and publishes the torque
+it applies as /drive/torque_ripple, so the plant closes the loop over CAN.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from gear_whine_ros.drive.ripple_guard import GuardConfig
+from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.physics.parameters import _check, _spec
+
+SINKS = ("topic", "odrive")
+
+
+@dataclass(frozen=True)
+class DriveOptions:
+    """The torque sink of fxlms_node (parameters `drive.<name>`)."""
+
+    sink: str = _spec("topic", "-", "topic: /drive/torque_ripple (the emulated motor); "
+                      "odrive: ODrive CANSimple frames on the CAN bus", "issue 6",
+                      choices=SINKS)
+    interface: str = _spec("virtual", "-", "python-can interface (virtual: in-process bus; "
+                           "socketcan on a rig)", "python-can")
+    channel: str = _spec("gear_whine", "-", "CAN channel (socketcan: e.g. can0)", "chosen")
+    node_id: int = _spec(0, "-", "the drive's CAN node id (ODrive: 6 bits)", "ODrive "
+                         "CANSimple", low=0, high=63)
+    dbc: str = _spec("", "path", "DBC file of the frames (empty: the shipped "
+                     "config/can/odrive_cansimple.dbc)", "chosen")
+    send_rate: float = _spec(10000.0, "Hz", "torque frames per second; the drive holds each "
+                             "one (at least twice the highest controlled order: 1.2 kHz for "
+                             "order 3 at 200 Hz, more for a clean hold, see bench/can_drive.py)",
+                             "chosen", low=0.0, low_open=True, high=20000.0)
+    limit: float = _spec(20.0, "N m", "|torque ripple| sent, at most", "chosen", low=0.0,
+                         low_open=True, high=1e4)
+    slew_rate: float = _spec(5.0e4, "N m/s", "change of the ripple sent, at most", "chosen",
+                             low=0.0, low_open=True, high=1e9)
+    watchdog: float = _spec(0.01, "s", "without fresh encoder and error data for this long "
+                            "the ripple fades to zero", "chosen", low=0.0, low_open=True,
+                            high=10.0)
+    fade_time: float = _spec(0.02, "s", "ramp of the ripple to zero (stale input, disable) "
+                             "and back (enable)", "chosen", low=0.0, low_open=True, high=10.0)
+    enabled: bool = _spec(True, "-", "the ripple is sent (false: faded out); may be set at "
+                          "run time: ros2 param set /fxlms_node drive.enabled false",
+                          "issue 6")
+    emulated_drive: bool = _spec(True, "-", "run the drive's far side in this process on the "
+                                 "virtual bus and publish the torque it applies as "
+                                 "/drive/torque_ripple (false: a real drive)", "issue 6")
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            _check(f, getattr(self, f.name))
+        if self.sink != "topic" and self.emulated_drive and self.interface != "virtual":
+            raise ParameterError("parameter 'drive.emulated_drive' needs drive.interface "
+                                 f"'virtual' (the emulated drive shares the bus in-process), "
+                                 f"not {self.interface!r}")
+        if self.dbc and not Path(self.dbc).is_file():
+            raise ParameterError(f"parameter 'drive.dbc': DBC file not found: {self.dbc}")
+
+    def guard(self) -> GuardConfig:
+        return GuardConfig(self.limit, self.slew_rate, self.watchdog, self.fade_time)
+
+    def frame_every(self, tick_period: float) -> int:
+        """Ticks per frame when frames follow the ticks (lock-step, emulated drive)."""
+        return max(1, math.floor(1.0 / (self.send_rate * tick_period) + 1e-9))

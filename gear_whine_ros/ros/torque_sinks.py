@@ -1,0 +1,134 @@
+"""The fxlms_node's torque sinks: the emulated motor's topic, or a drive over CAN.
+
+A sink has `send(stamp_ns, torque)` (one controller command per tick) and `close()`
+(the drive ends at zero ripple). `make_sink` builds the one the node's `drive.*`
+parameters (drive.drive_options) ask for; the algorithm never changes, only this.
+
+CAN drive, emulated (`drive.emulated_drive`): the drive's far side shares the
+in-process virtual bus; frames follow the ticks (every `frame_every`-th tick, the
+drive holding each), and the torque the drive applies goes out on
+/drive/torque_ripple with the tick's stamp, so the plant node closes the loop over
+CAN. The guard runs on the stamps' time then (deterministic in lock-step).
+CAN drive, real: a wall-clock timer sends a frame every 1/send_rate s through the
+guard, which fades the ripple out when no fresh tick came within its watchdog.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Protocol
+
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+
+from gear_whine_ros.drive.drive_options import DriveOptions
+from gear_whine_ros.drive.odrive import (
+    DBC,
+    EmulatedOdrive,
+    OdriveFrames,
+    OdriveSink,
+    load_dbc,
+    open_bus,
+)
+from gear_whine_ros.drive.ripple_guard import RippleGuard
+from gear_whine_ros.ros.runtime import qos
+from gear_whine_ros.ros.wire import TickWire
+from gear_whine_ros.topics import TORQUE_RIPPLE
+
+
+class TorqueSink(Protocol):
+    """The seam: where the ripple goes (a ROS topic, a CAN drive, a sink you write)."""
+
+    def send(self, stamp_ns: int, torque: float) -> None:
+        """One controller command [N m] for the tick stamped `stamp_ns`."""
+
+    def close(self) -> None:
+        """Leave the drive at zero ripple (shutdown, crash)."""
+
+
+class TopicSink:
+    """The emulated motor's input: /drive/torque_ripple, stamped with the tick."""
+
+    def __init__(self, node: Node) -> None:
+        self.publisher = node.create_publisher(WrenchStamped, TORQUE_RIPPLE.name,
+                                               qos(TORQUE_RIPPLE))
+        self.wire = TickWire()
+
+    def send(self, stamp_ns: int, torque: float) -> None:
+        self.publisher.publish(self.wire.torque(TORQUE_RIPPLE.name, stamp_ns, torque))
+
+    def close(self) -> None:
+        # Nothing to send: the emulated motor (the plant) fades a silent ripple out
+        # itself, and an extra message would break the bag's one message per tick.
+        pass
+
+
+class CanDriveSink:
+    """FxLMS commands to a drive over CAN through the RippleGuard (ODrive CANSimple)."""
+
+    def __init__(self, node: Node, options: DriveOptions, tick_period: float) -> None:
+        self.options = options
+        frames = OdriveFrames(options.node_id, load_dbc(Path(options.dbc) if options.dbc
+                                                       else DBC))
+        # The drive's far side first: the virtual bus delivers only to buses already open,
+        # and the sink's first frames (torque mode, closed loop) must reach it.
+        emulated = options.emulated_drive
+        self.drive_bus = open_bus(options.interface, options.channel) if emulated else None
+        self.bus = open_bus(options.interface, options.channel)
+        self.now = 0.0  # [s] the guard's clock: the stamps' time with the emulated drive
+        self.guard = RippleGuard(options.guard())
+        self.guard.set_enabled(options.enabled)
+        self.sink = OdriveSink(self.bus, frames, self.guard,
+                               clock=(lambda: self.now) if emulated else time.monotonic)
+        self.frame_every = options.frame_every(tick_period)
+        self.period = tick_period
+        self.drive = self.publisher = self.timer = None
+        if emulated:
+            # Its own watchdog (the firmware's): longer than the guard's fade and a frame.
+            self.drive = EmulatedOdrive(self.drive_bus, frames, watchdog=(
+                options.guard().stop_time + 2 * self.frame_every * tick_period))
+            self.publisher = node.create_publisher(WrenchStamped, TORQUE_RIPPLE.name,
+                                                   qos(TORQUE_RIPPLE))
+            self.wire = TickWire()
+        else:
+            self.timer = node.create_timer(1.0 / options.send_rate, self.sink.service)
+        node.add_on_set_parameters_callback(self._on_parameters)
+
+    def _on_parameters(self, parameters) -> SetParametersResult:
+        for p in parameters:
+            if p.name == "drive.enabled":
+                if not isinstance(p.value, bool):
+                    return SetParametersResult(successful=False,
+                                               reason="drive.enabled must be true or false")
+                self.guard.set_enabled(p.value)  # fades in or out, never a step
+        return SetParametersResult(successful=True)
+
+    def send(self, stamp_ns: int, torque: float) -> None:
+        if self.drive is None:
+            self.sink.send(stamp_ns, torque)
+            return
+        self.now = stamp_ns * 1e-9
+        self.sink.send(stamp_ns, torque)
+        if round(self.now / self.period) % self.frame_every == 0:
+            self.sink.service(self.now)
+        self.drive.poll(self.now)
+        applied = self.drive.torque(self.now)
+        self.publisher.publish(self.wire.torque(TORQUE_RIPPLE.name, stamp_ns, applied))
+
+    def close(self) -> None:
+        """Zero torque, then IDLE (also after an error); the buses closed."""
+        if self.timer is not None:
+            self.timer.cancel()
+        self.sink.close()
+        for bus in (self.bus, self.drive_bus):
+            if bus is not None:
+                bus.shutdown()
+
+
+def make_sink(node: Node, options: DriveOptions, tick_period: float) -> TorqueSink:
+    """The sink `options.sink` names."""
+    if options.sink == "topic":
+        return TopicSink(node)
+    return CanDriveSink(node, options, tick_period)

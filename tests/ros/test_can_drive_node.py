@@ -1,0 +1,120 @@
+"""fxlms_node with `drive.sink: odrive` and a real (not emulated) drive: the frames on the
+bus, read by an independent listener, stay finite and limited, fade to zero when the
+inputs stop or the controller is disabled at run time, and end at zero, then IDLE."""
+
+from __future__ import annotations
+
+import math
+import time
+import uuid
+
+import cantools
+import numpy as np
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import Imu, JointState
+
+from gear_whine_ros.drive.odrive import AXIS_IDLE, DBC, open_bus
+from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.fxlms_node import FxlmsNode
+from gear_whine_ros.ros import messages
+from gear_whine_ros.topics import JOINT_NAMES
+from tests.ros.ros_domain import ros_domain
+
+DOMAIN_ID = 174
+SPEED = 2 * math.pi * 200 / 70
+WATCHDOG, FADE, RATE = 0.02, 0.02, 1000.0
+
+
+@pytest.fixture(scope="module")
+def context():
+    with ros_domain(DOMAIN_ID):
+        yield
+
+
+def _tick(node: FxlmsNode, k: int) -> None:
+    """Tick k's encoder and error messages, serialized, straight into the node."""
+    stamp = 100_000 * (k + 1)
+    theta = SPEED * stamp * 1e-9
+    joints = JointState(name=list(JOINT_NAMES), position=[0.0, theta, 0.0, 0.0],
+                        velocity=[SPEED, SPEED, 0.0, 0.0])
+    joints.header.stamp = messages.stamp(stamp)
+    acc = Imu()
+    acc.header.stamp = messages.stamp(stamp)
+    acc.linear_acceleration.y = math.cos(70 * theta)
+    node.on_encoder(serialize_message(joints))
+    node.on_error(serialize_message(acc))
+
+
+def _torques(listener) -> list[tuple[float, str, float]]:
+    """(arrival time, frame name, torque or state) of every frame heard."""
+    db = cantools.database.load_file(str(DBC))
+    out = []
+    while (msg := listener.recv(timeout=0.0)) is not None:
+        m = db.get_message_by_frame_id(msg.arbitration_id & 0x1F)
+        signals = m.decode(bytes(msg.data), decode_choices=False)
+        out.append((msg.timestamp, m.name, next(iter(signals.values()))))
+    return out
+
+
+def test_frames_are_limited_fade_on_stale_input_and_disable_and_end_at_zero(context) -> None:
+    channel = f"node-{uuid.uuid4()}"
+    listener = open_bus("virtual", channel)  # open first: it hears every frame
+    node = FxlmsNode(parameter_overrides=[
+        Parameter("control_start", value=0.0), Parameter("drive.sink", value="odrive"),
+        Parameter("drive.emulated_drive", value=False), Parameter("drive.channel", value=channel),
+        Parameter("drive.send_rate", value=RATE), Parameter("drive.watchdog", value=WATCHDOG),
+        Parameter("drive.fade_time", value=FADE), Parameter("drive.limit", value=0.5)])
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    marks = {}
+    try:
+        def run(seconds: float, feeding: bool) -> None:
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                if feeding:
+                    _tick(node, run.k)
+                    run.k += 1
+                ex.spin_once(timeout_sec=0.0005)
+        run.k = 0
+        run(0.4, feeding=True)
+        marks["stale"] = time.time()  # the bus stamps frames with time.time()
+        run(0.2, feeding=False)  # inputs stop: the watchdog fades the ripple out
+        marks["fed"] = time.time()
+        run(0.3, feeding=True)
+        marks["disabled"] = time.time()
+        node.set_parameters([Parameter("drive.enabled", value=False)])
+        run(0.2, feeding=True)
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+    frames = _torques(listener)
+    listener.shutdown()
+    torque = np.array([(t, v) for t, name, v in frames if name == "Set_Input_Torque"])
+    assert np.all(np.isfinite(torque[:, 1])) and np.max(np.abs(torque[:, 1])) <= 0.5
+    stop = WATCHDOG + FADE + 3 / RATE  # and a frame or three of timer jitter
+
+    def window(a: float, b: float) -> np.ndarray:
+        return torque[(torque[:, 0] > a) & (torque[:, 0] < b), 1]
+
+    assert np.max(np.abs(window(marks["stale"] - 0.1, marks["stale"]))) > 1e-3  # it acted
+    assert np.all(window(marks["stale"] + stop, marks["fed"]) == 0.0)  # stale: zero
+    assert np.max(np.abs(window(marks["fed"] + 0.1, marks["disabled"]))) > 1e-3
+    assert np.all(window(marks["disabled"] + FADE + 3 / RATE, math.inf) == 0.0)
+    assert np.max(np.abs(np.diff(torque[:, 1]))) <= 0.5 * 2  # never beyond the limit's span
+    assert frames[-2][1:] == ("Set_Input_Torque", 0.0)  # the shutdown: zero, then IDLE
+    assert frames[-1][1:] == ("Set_Axis_State", AXIS_IDLE)
+
+
+def test_bad_drive_configuration_is_a_clear_error_at_start(context, tmp_path) -> None:
+    for override, message in (
+            (Parameter("drive.interface", value="nonsense"), "not one of python-can's"),
+            (Parameter("drive.dbc", value=str(tmp_path / "absent.dbc")), "DBC file not found"),
+            (Parameter("drive.node_id", value=64), "node_id"),
+            (Parameter("drive.sink", value="cia999"), "sink")):
+        with pytest.raises((ParameterError, ValueError), match=message):
+            FxlmsNode(parameter_overrides=[Parameter("drive.sink", value="odrive"),
+                                           Parameter("drive.emulated_drive", value=False),
+                                           override])
