@@ -289,6 +289,7 @@ def test_node_executables_resolve_through_the_ament_index(ws: Workspace) -> None
         exe = prefix / "lib" / PACKAGE / name
         assert exe.is_file() and os.access(exe, os.X_OK), exe
     assert (ws.share / "launch" / "rig.launch.py").is_file()
+    assert (ws.share / "config" / "can" / "odrive_cansimple.dbc").is_file()  # the frames
 
 
 def test_installed_replay_node_runs_and_refuses_a_missing_bag(ws: Workspace,

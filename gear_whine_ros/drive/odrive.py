@@ -22,8 +22,9 @@ import cantools
 
 from gear_whine_ros.drive.ripple_guard import RippleGuard
 from gear_whine_ros.errors import InputFileError, ParameterError
+from gear_whine_ros.resources import config_dir
 
-DBC = Path(__file__).resolve().parents[2] / "config" / "can" / "odrive_cansimple.dbc"
+DBC = config_dir() / "can" / "odrive_cansimple.dbc"  # in the checkout, or share/ installed
 NODE_IDS = range(0, 64)  # 6 bits of the CAN id
 AXIS_IDLE, AXIS_CLOSED_LOOP = 1, 8
 TORQUE_CONTROL, PASSTHROUGH = 1, 1
