@@ -6,7 +6,8 @@ signal with controller B, over python-can's virtual bus to the emulated ODrive.
 Rows: the ideal motor (u = y); ODrive CANSimple (float32 torque) at frame rates of
 10, 5, 2.5 and 1 kHz (the drive holds each frame); an integer torque setpoint as
 CiA 402's target torque 0x6071 (INT16 per mille of rated torque) for rated torques of
-50, 100 and 200 N m (the rig's steady torque is 29 N m), at 10 kHz frames.
+50, 100 and 200 N m (the rig's steady torque is 29 N m), at 10 kHz frames; and the
+CiA 402 sink itself (canopen's 402 profile to the emulated drive), rated 100 N m.
 Attenuation of y_g'' at orders 1-3, the last 0.5 s against 0.2-0.5 s (before the
 controller switches on at 0.5 s).
 """
@@ -27,6 +28,7 @@ ROWS = (
     ("INT16 per mille of 50 N m", dict(sink="odrive", quantum=0.05)),
     ("INT16 per mille of 100 N m", dict(sink="odrive", quantum=0.1)),
     ("INT16 per mille of 200 N m", dict(sink="odrive", quantum=0.2)),
+    ("CiA 402 (canopen), rated 100 N m", dict(sink="cia402", rated_torque=100.0)),
 )
 
 

@@ -25,6 +25,7 @@ from gear_whine_ros.closed_loop import ERROR_COLUMNS
 from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig, FxlmsController
 from gear_whine_ros.control.pid import PidGains, PidSpeedController
 from gear_whine_ros.control.secondary_path import load_secondary_path
+from gear_whine_ros.drive.cia402 import Cia402Sink, EmulatedCia402
 from gear_whine_ros.drive.odrive import EmulatedOdrive, OdriveFrames, OdriveSink, load_dbc, open_bus
 from gear_whine_ros.drive.ripple_guard import GuardConfig, RippleGuard
 from gear_whine_ros.errors import ParameterError
@@ -58,11 +59,11 @@ class CanLoopResult:
 def run_can_loop(duration: float, controller: str = "B", control_start: float = 0.5,
                  sink: str | None = "odrive", frame_every: int = 1, quantum: float = 0.0,
                  params: RigParameters | None = None, guard: GuardConfig | None = None,
-                 node_id: int = 0) -> CanLoopResult:
+                 node_id: int = 0, rated_torque: float = 100.0) -> CanLoopResult:
     """Run the loop for `duration` s; see the module docstring for sink and frames."""
     params = params or RigParameters()
-    if sink not in (None, "odrive"):
-        raise ParameterError(f"sink {sink!r} is not one of None, 'odrive'")
+    if sink not in (None, "odrive", "cia402"):
+        raise ParameterError(f"sink {sink!r} is not one of None, 'odrive', 'cia402'")
     if not (isinstance(frame_every, int) and frame_every >= 1):
         raise ParameterError(f"frame_every {frame_every!r} must be an integer >= 1")
     if not (math.isfinite(quantum) and quantum >= 0):
@@ -81,13 +82,19 @@ def run_can_loop(duration: float, controller: str = "B", control_start: float = 
     column = ERROR_COLUMNS[signal]
     now = [0.0]
     buses, odrive_sink, drive = [], None, None
-    if sink == "odrive":
+    if sink is not None:
         channel = f"gear-whine-{uuid.uuid4()}"  # a bus of this loop's own
         buses = [open_bus("virtual", channel), open_bus("virtual", channel)]
+        ripple_guard = RippleGuard(guard or GuardConfig())
+    if sink == "odrive":
         frames = OdriveFrames(node_id, load_dbc())
-        odrive_sink = OdriveSink(buses[0], frames, RippleGuard(guard or GuardConfig()),
-                                 clock=lambda: now[0])
         drive = EmulatedOdrive(buses[1], frames)
+        odrive_sink = OdriveSink(buses[0], frames, ripple_guard, clock=lambda: now[0])
+    elif sink == "cia402":
+        drive = EmulatedCia402(buses[1], node_id or 1, rated_torque)
+        odrive_sink = Cia402Sink(buses[0], node_id or 1, rated_torque, ripple_guard,
+                                 clock=lambda: now[0])
+        setup_rpdos = drive.rpdos  # the state machine's frames, all answered by now
     try:
         steady, applied = pid.output, 0.0
         for k in range(ticks):
@@ -102,8 +109,11 @@ def run_can_loop(duration: float, controller: str = "B", control_start: float = 
                 odrive_sink.send(k + 1, y)
                 if k % frame_every == 0:
                     odrive_sink.service()
-                    drive.poll(now[0])
-                applied = drive.torque(now[0])
+                    if sink == "odrive":
+                        drive.poll(now[0])
+                    elif not drive.wait_for(setup_rpdos + odrive_sink.sent):
+                        raise RuntimeError("the emulated CiA 402 drive did not answer")
+                applied = drive.torque(now[0]) if sink == "odrive" else drive.torque()
             if quantum > 0:
                 applied = quantum * round(applied / quantum)
             out["theta"][k], out["error"][k] = row[kn.O_POS + 1], row[column]
@@ -111,6 +121,8 @@ def run_can_loop(duration: float, controller: str = "B", control_start: float = 
         if odrive_sink is not None:
             odrive_sink.close()
     finally:
+        if sink == "cia402" and drive is not None:
+            drive.close()
         for bus in buses:
             bus.shutdown()
     return CanLoopResult(np.arange(1, ticks + 1) * plant.period, out["theta"], out["error"],

@@ -18,9 +18,10 @@ def ideal():
 
 
 @pytest.mark.parametrize("options", [dict(frame_every=1), dict(frame_every=2),
-                                     dict(frame_every=1, quantum=0.1)])
+                                     dict(frame_every=1, quantum=0.1),
+                                     dict(frame_every=1, sink="cia402", rated_torque=100.0)])
 def test_controller_b_over_can_attenuates_at_least_15_db(ideal, options: dict) -> None:
-    r = run_can_loop(DURATION, control_start=START, sink="odrive", **options)
+    r = run_can_loop(DURATION, control_start=START, **{"sink": "odrive", **options})
     db = r.attenuation_db(BEFORE, AFTER)
     ideal_db = ideal.attenuation_db(BEFORE, AFTER)
     print(f"\n{options}: {np.round(db, 1)} dB (ideal motor {np.round(ideal_db, 1)} dB)")
@@ -31,6 +32,13 @@ def test_controller_b_over_can_attenuates_at_least_15_db(ideal, options: dict) -
         on = r.time > START + 0.05  # after the guard's fade-in
         np.testing.assert_allclose(r.applied[on], r.commanded[on].astype(np.float32),
                                    rtol=0, atol=1e-6)
+
+
+def test_cia402_per_mille_costs_what_the_same_quantisation_costs() -> None:
+    # INT16 per mille of 100 N m through canopen's profile = 0.1 N m steps of a float drive.
+    cia = run_can_loop(DURATION, control_start=START, sink="cia402", rated_torque=100.0)
+    steps = run_can_loop(DURATION, control_start=START, sink="odrive", quantum=0.1)
+    np.testing.assert_allclose(cia.applied, steps.applied, atol=1e-9)
 
 
 def test_a_frame_rate_below_twice_the_third_order_cannot_control_it(ideal) -> None:
