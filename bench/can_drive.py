@@ -28,7 +28,7 @@ ROWS = (
     ("INT16 per mille of 50 N m", dict(sink="odrive", quantum=0.05)),
     ("INT16 per mille of 100 N m", dict(sink="odrive", quantum=0.1)),
     ("INT16 per mille of 200 N m", dict(sink="odrive", quantum=0.2)),
-    ("CiA 402 (canopen), rated 100 N m", dict(sink="cia402", rated_torque=100.0)),
+    ("CiA 402 sink, rated 100 N m", dict(sink="cia402", rated_torque=100.0)),
 )
 
 

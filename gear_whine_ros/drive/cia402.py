@@ -11,14 +11,17 @@ quantised to per mille; at close zero torque, then SWITCHED ON (torque off).
 
 The emulated drive is a canopen `LocalNode` (it answers SDO) whose RPDO handler runs
 the CiA 402 state machine on the controlword, applies the target torque only in
-OPERATION ENABLED and mode 10, and answers each RPDO with TPDO1; it runs in the
-network's own thread, as a drive runs on its own.
+OPERATION ENABLED and mode 10 and while RPDOs keep coming (its watchdog: a killed
+controller leaves the motor at zero torque, as a drive's RPDO timeout / 0x6007
+reaction does), and answers each RPDO with TPDO1; it runs in the network's own
+thread, as a drive runs on its own.
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import struct
 import threading
 import time
@@ -77,8 +80,11 @@ def next_state(state: str, controlword: int) -> str:
 class EmulatedCia402:
     """A CiA 402 torque drive on the bus (its own canopen network and thread)."""
 
-    def __init__(self, bus: can.BusABC, node_id: int, rated_torque: float) -> None:
+    def __init__(self, bus: can.BusABC, node_id: int, rated_torque: float,
+                 watchdog: float = 0.1) -> None:
         self.rated = rated_torque
+        self.watchdog = watchdog  # [s] wall: no RPDO for this long, torque off (as 0x6007)
+        self.last_rpdo = -math.inf
         self.network = canopen.Network(bus)
         self.node = canopen.LocalNode(node_id, load_od(node_id))
         self.network.add_node(self.node)
@@ -99,12 +105,16 @@ class EmulatedCia402:
             self.state = next_state(self.state, controlword)
             self.mode, self.target = mode, target
             self.rpdos += 1
+            self.last_rpdo = time.monotonic()
             self.applied.notify_all()
         self.network.send_message(0x180 + self.node.id, _TPDO.pack(
             STATUS[self.state], self.torque_per_mille(), mode))
 
     def torque_per_mille(self) -> int:
-        return self.target if self.state == "OPERATION ENABLED" and self.mode == MODE_CST else 0
+        """The applied target: in OPERATION ENABLED, mode 10, and RPDOs still coming."""
+        live = time.monotonic() - self.last_rpdo <= self.watchdog
+        return self.target if (self.state == "OPERATION ENABLED" and self.mode == MODE_CST
+                               and live) else 0
 
     def torque(self) -> float:
         """[N m] what the motor applies now."""
@@ -123,12 +133,12 @@ class Cia402Sink:
     """The FxLMS torque sink for a CiA 402 drive in cyclic synchronous torque."""
 
     def __init__(self, bus: can.BusABC, node_id: int, rated_torque: float,
-                 guard: RippleGuard, clock=time.monotonic) -> None:
+                 guard: RippleGuard, clock=time.monotonic, eds=EDS) -> None:
         if not (rated_torque > 0):
             raise ParameterError(f"rated torque {rated_torque!r} must be > 0 N m")
         self.rated, self.guard, self.clock = rated_torque, guard, clock
         self.network = canopen.Network(bus)
-        self.node = canopen.BaseNode402(node_id, load_od(node_id))
+        self.node = canopen.BaseNode402(node_id, load_od(node_id, eds))
         self.network.add_node(self.node)
         self.network.connect()
         self.latest: float | None = None

@@ -2,10 +2,11 @@
 
 ROS-free, validated like the rig's parameters. `sink: topic` (the default) is the
 emulated motor's /drive/torque_ripple as before; `sink: odrive` sends ODrive
-CANSimple frames through a RippleGuard to the drive on `interface`/`channel`
-(python-can: `virtual` here, `socketcan` on a rig). With `emulated_drive` the drive's
-far side runs in the node's process on the same virtual bus and publishes the torque
-it applies as /drive/torque_ripple, so the plant closes the loop over CAN.
+CANSimple frames, `sink: cia402` CiA 402 cyclic synchronous torque RPDOs, both
+through a RippleGuard to the drive on `interface`/`channel` (python-can: `virtual`
+here, `socketcan` on a rig). With `emulated_drive` the drive's far side runs in the
+node's process on the same virtual bus and publishes the torque it applies as
+/drive/torque_ripple, so the plant closes the loop over CAN.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from gear_whine_ros.drive.ripple_guard import GuardConfig
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics.parameters import _check, _spec
 
-SINKS = ("topic", "odrive")
+SINKS = ("topic", "odrive", "cia402")
 
 
 @dataclass(frozen=True)
@@ -27,15 +28,19 @@ class DriveOptions:
     """The torque sink of fxlms_node (parameters `drive.<name>`)."""
 
     sink: str = _spec("topic", "-", "topic: /drive/torque_ripple (the emulated motor); "
-                      "odrive: ODrive CANSimple frames on the CAN bus", "issue 6",
+                      "odrive: ODrive CANSimple frames; cia402: CANopen CiA 402 cyclic "
+                      "synchronous torque (RPDO1: target torque INT16 per mille)", "issue 6",
                       choices=SINKS)
     interface: str = _spec("virtual", "-", "python-can interface (virtual: in-process bus; "
                            "socketcan on a rig)", "python-can")
     channel: str = _spec("gear_whine", "-", "CAN channel (socketcan: e.g. can0)", "chosen")
-    node_id: int = _spec(0, "-", "the drive's CAN node id (ODrive: 6 bits)", "ODrive "
-                         "CANSimple", low=0, high=63)
-    dbc: str = _spec("", "path", "DBC file of the frames (empty: the shipped "
-                     "config/can/odrive_cansimple.dbc)", "chosen")
+    node_id: int = _spec(1, "-", "the drive's CAN node id (ODrive 0-63, CANopen 1-127)",
+                         "ODrive CANSimple, CiA 301", low=0, high=127)
+    dbc: str = _spec("", "path", "the frames' description: a DBC (odrive) or EDS (cia402) "
+                     "file (empty: the shipped one in config/can/)", "chosen")
+    rated_torque: float = _spec(100.0, "N m", "cia402: the motor's rated torque 0x6076, "
+                                "the unit of the per-mille target torque", "drive data sheet",
+                                low=0.0, low_open=True, high=1e5)
     send_rate: float = _spec(10000.0, "Hz", "torque frames per second; the drive holds each "
                              "one (at least twice the highest controlled order: 1.2 kHz for "
                              "order 3 at 200 Hz, more for a clean hold, see bench/can_drive.py)",
@@ -64,7 +69,7 @@ class DriveOptions:
                                  f"'virtual' (the emulated drive shares the bus in-process), "
                                  f"not {self.interface!r}")
         if self.dbc and not Path(self.dbc).is_file():
-            raise ParameterError(f"parameter 'drive.dbc': DBC file not found: {self.dbc}")
+            raise ParameterError(f"parameter 'drive.dbc': file not found: {self.dbc}")
 
     def guard(self) -> GuardConfig:
         return GuardConfig(self.limit, self.slew_rate, self.watchdog, self.fade_time)

@@ -23,6 +23,7 @@ from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
+from gear_whine_ros.drive.cia402 import EDS, Cia402Sink, EmulatedCia402
 from gear_whine_ros.drive.drive_options import DriveOptions
 from gear_whine_ros.drive.odrive import (
     DBC,
@@ -66,29 +67,39 @@ class TopicSink:
 
 
 class CanDriveSink:
-    """FxLMS commands to a drive over CAN through the RippleGuard (ODrive CANSimple)."""
+    """FxLMS commands to a drive over CAN through the RippleGuard (ODrive or CiA 402)."""
 
     def __init__(self, node: Node, options: DriveOptions, tick_period: float) -> None:
         self.options = options
-        frames = OdriveFrames(options.node_id, load_dbc(Path(options.dbc) if options.dbc
-                                                       else DBC))
-        # The drive's far side first: the virtual bus delivers only to buses already open,
-        # and the sink's first frames (torque mode, closed loop) must reach it.
+        self.period = tick_period
+        self.frame_every = options.frame_every(tick_period)
         emulated = options.emulated_drive
-        self.drive_bus = open_bus(options.interface, options.channel) if emulated else None
-        self.bus = open_bus(options.interface, options.channel)
         self.now = 0.0  # [s] the guard's clock: the stamps' time with the emulated drive
+        clock = (lambda: self.now) if emulated else time.monotonic
         self.guard = RippleGuard(options.guard())
         self.guard.set_enabled(options.enabled)
-        self.sink = OdriveSink(self.bus, frames, self.guard,
-                               clock=(lambda: self.now) if emulated else time.monotonic)
-        self.frame_every = options.frame_every(tick_period)
-        self.period = tick_period
-        self.drive = self.publisher = self.timer = None
+        # The drive's far side first: the virtual bus delivers only to buses already open,
+        # and the sink's first frames (modes, the state machine) must reach it.
+        self.drive_bus = open_bus(options.interface, options.channel) if emulated else None
+        self.bus = open_bus(options.interface, options.channel)
+        self.drive = None
+        # Its own watchdog (the firmware's): longer than the guard's fade and a frame.
+        watchdog = options.guard().stop_time + 2 * self.frame_every * tick_period
+        described = Path(options.dbc) if options.dbc else None
+        if options.sink == "odrive":
+            frames = OdriveFrames(options.node_id, load_dbc(described or DBC))
+            if emulated:
+                self.drive = EmulatedOdrive(self.drive_bus, frames, watchdog=watchdog)
+            self.sink = OdriveSink(self.bus, frames, self.guard, clock=clock)
+        else:
+            if emulated:
+                self.drive = EmulatedCia402(self.drive_bus, options.node_id,
+                                            options.rated_torque)
+            self.sink = Cia402Sink(self.bus, options.node_id, options.rated_torque, self.guard,
+                                   clock=clock, eds=described or EDS)
+            self.setup_frames = self.drive.rpdos if emulated else 0
+        self.publisher = self.timer = None
         if emulated:
-            # Its own watchdog (the firmware's): longer than the guard's fade and a frame.
-            self.drive = EmulatedOdrive(self.drive_bus, frames, watchdog=(
-                options.guard().stop_time + 2 * self.frame_every * tick_period))
             self.publisher = node.create_publisher(WrenchStamped, TORQUE_RIPPLE.name,
                                                    qos(TORQUE_RIPPLE))
             self.wire = TickWire()
@@ -105,6 +116,14 @@ class CanDriveSink:
                 self.guard.set_enabled(p.value)  # fades in or out, never a step
         return SetParametersResult(successful=True)
 
+    def _applied(self) -> float:
+        """The torque the emulated drive applies now [N m]."""
+        if isinstance(self.drive, EmulatedOdrive):
+            self.drive.poll(self.now)
+            return self.drive.torque(self.now)
+        self.drive.wait_for(self.setup_frames + self.sink.sent)  # it runs in its own thread
+        return self.drive.torque()
+
     def send(self, stamp_ns: int, torque: float) -> None:
         if self.drive is None:
             self.sink.send(stamp_ns, torque)
@@ -113,15 +132,15 @@ class CanDriveSink:
         self.sink.send(stamp_ns, torque)
         if round(self.now / self.period) % self.frame_every == 0:
             self.sink.service(self.now)
-        self.drive.poll(self.now)
-        applied = self.drive.torque(self.now)
-        self.publisher.publish(self.wire.torque(TORQUE_RIPPLE.name, stamp_ns, applied))
+        self.publisher.publish(self.wire.torque(TORQUE_RIPPLE.name, stamp_ns, self._applied()))
 
     def close(self) -> None:
-        """Zero torque, then IDLE (also after an error); the buses closed."""
+        """Zero torque, then the drive's idle state (also after an error); buses closed."""
         if self.timer is not None:
             self.timer.cancel()
         self.sink.close()
+        if isinstance(self.drive, EmulatedCia402):
+            self.drive.close()
         for bus in (self.bus, self.drive_bus):
             if bus is not None:
                 bus.shutdown()

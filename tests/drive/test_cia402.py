@@ -54,6 +54,7 @@ def test_sink_enables_the_drive_and_its_rpdos_carry_the_quantised_torque() -> No
                       clock=lambda: now[0])
     try:
         assert sink.node.state == "OPERATION ENABLED" and drive.state == "OPERATION ENABLED"
+        setup = drive.rpdos  # the state machine's RPDOs, all answered
         while listener.recv(timeout=0.0) is not None:
             pass  # the set-up's frames
         commands = 0.4 * np.sin(np.arange(200) * 0.3)
@@ -62,6 +63,10 @@ def test_sink_enables_the_drive_and_its_rpdos_carry_the_quantised_torque() -> No
             now[0] = k * 1e-4
             sink.send(k, float(y))
             sent.append(sink.service())
+        assert drive.wait_for(setup + len(commands))  # it runs in its own thread
+        assert drive.torque() == pytest.approx(sent[-1])
+        time.sleep(drive.watchdog * 1.5)  # the controller silent (killed): torque off
+        assert drive.torque() == 0.0 and drive.state == "OPERATION ENABLED"
         sink.close()
         deadline = time.monotonic() + 2.0
         while drive.state != "SWITCHED ON" and time.monotonic() < deadline:

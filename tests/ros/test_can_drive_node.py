@@ -111,8 +111,9 @@ def test_frames_are_limited_fade_on_stale_input_and_disable_and_end_at_zero(cont
 def test_bad_drive_configuration_is_a_clear_error_at_start(context, tmp_path) -> None:
     for override, message in (
             (Parameter("drive.interface", value="nonsense"), "not one of python-can's"),
-            (Parameter("drive.dbc", value=str(tmp_path / "absent.dbc")), "DBC file not found"),
-            (Parameter("drive.node_id", value=64), "node_id"),
+            (Parameter("drive.dbc", value=str(tmp_path / "absent.dbc")), "file not found"),
+            (Parameter("drive.node_id", value=64), "node id 64"),
+            (Parameter("drive.node_id", value=200), "drive.node_id"),
             (Parameter("drive.sink", value="cia999"), "sink")):
         with pytest.raises((ParameterError, ValueError), match=message):
             FxlmsNode(parameter_overrides=[Parameter("drive.sink", value="odrive"),
