@@ -94,15 +94,25 @@ class EmulatedOdrive:
     watchdog timeout). Torques arrive as float32: what the frame carries, not the float.
     """
 
+    HEARTBEAT_PERIOD = 0.1  # [s] the firmware's default heartbeat rate is 10 Hz
+
     def __init__(self, bus: can.BusABC, frames: OdriveFrames, watchdog: float = 0.05) -> None:
         self.bus, self.frames, self.watchdog = bus, frames, watchdog
         self.axis_state = AXIS_IDLE
+        self.axis_error = 0
         self.control_mode = 0
         self.setpoint = 0.0
         self.setpoint_at = -math.inf
         self.frames_received = 0
+        self.heartbeat_at = -math.inf
 
     def poll(self, now: float) -> None:
+        self._receive(now)
+        if now - self.heartbeat_at >= self.HEARTBEAT_PERIOD:
+            self.heartbeat_at = now
+            self.heartbeat()
+
+    def _receive(self, now: float) -> None:
         while (msg := self.bus.recv(timeout=0.0)) is not None:
             got = self.frames.decode(msg)
             if got is None:
@@ -122,7 +132,8 @@ class EmulatedOdrive:
         return self.setpoint if active else 0.0
 
     def heartbeat(self) -> None:
-        self.bus.send(self.frames.frame("Heartbeat", Axis_Error=0, Axis_State=self.axis_state,
+        self.bus.send(self.frames.frame("Heartbeat", Axis_Error=self.axis_error,
+                                        Axis_State=self.axis_state,
                                         Procedure_Result=0, Trajectory_Done_Flag=0))
 
 
@@ -142,6 +153,8 @@ class OdriveSink:
         self.latest: float | None = None
         self.sent = 0
         self.closed = False
+        self.fault: str | None = None  # what the drive's heartbeat reported, once wrong
+        self.closed_loop_seen = False
         bus.send(frames.frame("Set_Controller_Mode", Control_Mode=TORQUE_CONTROL,
                               Input_Mode=PASSTHROUGH))
         bus.send(frames.frame("Set_Input_Torque", Input_Torque=0.0))
@@ -151,10 +164,26 @@ class OdriveSink:
         self.latest = torque
         self.guard.feed(self.clock())
 
+    def watch_heartbeat(self) -> None:
+        """Read the drive's heartbeats: an axis error, or the axis leaving closed loop once
+        in it, is a fault; the ripple then fades out (the guard is disabled) and `fault`
+        says why (the node reports it)."""
+        while (msg := self.bus.recv(timeout=0.0)) is not None:
+            got = self.frames.decode(msg)
+            if got is None or got[0] != "Heartbeat" or self.fault is not None:
+                continue
+            error, state = int(got[1]["Axis_Error"]), int(got[1]["Axis_State"])
+            self.closed_loop_seen |= state == AXIS_CLOSED_LOOP  # it may take a while to get there
+            if error or (self.closed_loop_seen and state != AXIS_CLOSED_LOOP):
+                self.fault = f"ODrive node {self.frames.node_id}: axis error 0x{error:x}, " \
+                             f"axis state {state}"
+                self.guard.set_enabled(False)
+
     def service(self, now: float | None = None) -> float:
         """Send the frame of `now` [s]; returns the torque it carries [N m]."""
         if self.closed:
             return 0.0
+        self.watch_heartbeat()
         value = self.guard.command(self.clock() if now is None else now, self.latest)
         self.bus.send(self.frames.frame("Set_Input_Torque", Input_Torque=value))
         self.sent += 1

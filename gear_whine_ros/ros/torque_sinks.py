@@ -104,7 +104,9 @@ class CanDriveSink:
                                                    qos(TORQUE_RIPPLE))
             self.wire = TickWire()
         else:
-            self.timer = node.create_timer(1.0 / options.send_rate, self.sink.service)
+            self.timer = node.create_timer(1.0 / options.send_rate, self._service)
+        self.logger = node.get_logger()
+        self.fault_reported = False
         node.add_on_set_parameters_callback(self._on_parameters)
 
     def _on_parameters(self, parameters) -> SetParametersResult:
@@ -115,6 +117,14 @@ class CanDriveSink:
                                                reason="drive.enabled must be true or false")
                 self.guard.set_enabled(p.value)  # fades in or out, never a step
         return SetParametersResult(successful=True)
+
+    def _service(self) -> None:
+        """One frame (the real drive's timer); a fault the drive reported is said once."""
+        self.sink.service()
+        fault = getattr(self.sink, "fault", None)
+        if fault is not None and not self.fault_reported:
+            self.fault_reported = True
+            self.logger.error(f"{fault}: the ripple fades to zero")
 
     def _applied(self) -> float:
         """The torque the emulated drive applies now [N m]."""

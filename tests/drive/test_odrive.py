@@ -83,7 +83,8 @@ def test_close_sends_zero_then_idle_and_nan_never_reaches_the_bus(buses) -> None
         sink.service()
     sink.close()
     drive.poll(now[0])
-    decoded = [frames.decode(m) for m in iter(lambda: listener.recv(timeout=0.0), None)]
+    decoded = [got for m in iter(lambda: listener.recv(timeout=0.0), None)
+               if (got := frames.decode(m))[0] != "Heartbeat"]  # the sink's frames only
     torques = [s["Input_Torque"] for name, s in decoded if name == "Set_Input_Torque"]
     assert all(math.isfinite(t) for t in torques)
     assert torques[-1] == 0.0 and decoded[-1] == ("Set_Axis_State",
@@ -118,3 +119,23 @@ def test_bad_configuration_is_a_clear_error_at_start(tmp_path) -> None:
     for node in (-1, 64, 1.5):
         with pytest.raises(ParameterError, match="node id"):
             OdriveFrames(node, load_dbc())
+
+
+def test_a_drive_fault_in_its_heartbeat_fades_the_ripple_out(buses) -> None:
+    sink_bus, drive_bus, _ = buses
+    frames = OdriveFrames(NODE, load_dbc())
+    now = [0.0]
+    drive = EmulatedOdrive(drive_bus, frames)
+    sink = OdriveSink(sink_bus, frames, RippleGuard(GuardConfig(fade_time=0.01)),
+                      clock=lambda: now[0])
+    out = []
+    for k in range(400):
+        now[0] = k * FRAME
+        if k == 200:
+            drive.axis_error = 0x40  # the drive reports an error in its next heartbeat
+        sink.send(k, 0.3)
+        out.append(sink.service())
+        drive.poll(now[0])
+    assert sink.fault is not None and "axis error 0x40" in sink.fault
+    assert out[199] == pytest.approx(0.3, abs=1e-6)
+    assert out[-1] == 0.0  # faded out after the heartbeat that said so

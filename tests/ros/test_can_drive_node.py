@@ -119,3 +119,21 @@ def test_bad_drive_configuration_is_a_clear_error_at_start(context, tmp_path) ->
             FxlmsNode(parameter_overrides=[Parameter("drive.sink", value="odrive"),
                                            Parameter("drive.emulated_drive", value=False),
                                            override])
+
+
+def test_a_bad_drive_configuration_stops_the_node_process_in_one_line(tmp_path) -> None:
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID),
+           "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    run = subprocess.run(
+        [sys.executable, "-m", "gear_whine_ros.fxlms_node", "--ros-args",
+         "-p", "drive.sink:=odrive", "-p", "drive.emulated_drive:=false",
+         "-p", "drive.interface:=nonsense"],
+        env=env, capture_output=True, text=True, timeout=120, check=False)
+    assert run.returncode == 2
+    assert run.stderr.strip().splitlines() == [
+        run.stderr.strip()] and "fxlms_node: error: CAN interface 'nonsense'" in run.stderr
