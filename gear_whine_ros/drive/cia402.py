@@ -147,13 +147,18 @@ class Cia402Sink:
         logging.getLogger("canopen").setLevel(logging.ERROR)  # its warnings: not the user's
         self.node.rpdo.read(from_od=True)  # the mapping of the EDS, not uploaded
         self.node.tpdo.read(from_od=True)
-        self.node.setup_402_state_machine(read_pdos=False)
         self.rpdo = self.node.rpdo[1]
-        self.node.nmt.state = "OPERATIONAL"
-        self._transmit(0, 0x00, mode=MODE_CST)  # disable voltage: the drive reports its state
-        self.node.state = "OPERATION ENABLED"  # the profile's transitions, by RPDO and TPDO
-        if self.node.state != "OPERATION ENABLED":
-            raise ParameterError(f"CiA 402 drive {node_id} did not reach OPERATION ENABLED")
+        try:
+            self.node.setup_402_state_machine(read_pdos=False)
+            self.node.nmt.state = "OPERATIONAL"
+            self._transmit(0, 0x00, mode=MODE_CST)  # disable voltage: the drive says its state
+            self.node.state = "OPERATION ENABLED"  # the profile's transitions, RPDO and TPDO
+        except Exception as exc:  # canopen's timeouts, SDO aborts, queue.Empty: no drive
+            with contextlib.suppress(Exception):
+                self.network.disconnect()
+            raise ParameterError(f"CiA 402 drive {node_id} on the bus did not reach OPERATION "
+                                 f"ENABLED ({' '.join(str(exc).split())}): is it there, "
+                                 "powered, free of faults?") from None
 
     def _transmit(self, target: int, controlword: int | None = None, mode: int = MODE_CST):
         self.rpdo["Target torque"].raw = target

@@ -105,5 +105,7 @@ def test_bad_cia402_configuration_is_a_clear_error(tmp_path) -> None:
     try:
         with pytest.raises(ParameterError, match="rated torque"):
             Cia402Sink(bus, NODE, 0.0, RippleGuard(GuardConfig()))
+        with pytest.raises(ParameterError, match="did not reach OPERATION ENABLED"):
+            Cia402Sink(bus, NODE, RATED, RippleGuard(GuardConfig()))  # no drive on the bus
     finally:
         bus.shutdown()
