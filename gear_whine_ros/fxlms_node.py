@@ -2,8 +2,9 @@
 
 For every tick it pairs the encoder message with the error-signal message of the same
 stamp, runs one FxLMS update and sends the ripple for that tick through its torque
-sink (the ROS topic /drive/torque_ripple by default: the seam where a real inverter
-driver replaces the emulated motor without touching the algorithm). Before
+sink (ros/torque_sinks.py, chosen by the `drive.*` parameters: the ROS topic
+/drive/torque_ripple by default, or an ODrive or CiA 402 drive over CAN through the
+drive guard; the algorithm does not change). Before
 `control_start` [s of the stamps' time] the controller answers zero (baseline).
 /fxlms/weights is published after every tick whose index (stamp / period) is a
 multiple of `weights_every`: the ticks the offline runner records weights at.
