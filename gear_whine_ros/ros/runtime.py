@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import atexit
+import contextlib
+import os
 import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -25,6 +29,7 @@ except ImportError:  # older distributions (Humble) have none
 
 EXIT_USAGE = 2
 SPIN_STEP = 0.1  # [s] longest wait of one spin step: the bound on reacting to a signal
+SHUTDOWN_LIMIT = 15.0  # [s] from the end of a node's work to the end of its process
 
 
 def qos(spec: TopicSpec) -> QoSProfile:
@@ -69,11 +74,15 @@ def run_node(make: Callable[[], Node], name: str, args: Sequence[str] | None = N
     The node spins in bounded steps with its own signal handlers: measured here, the
     EventsExecutor's spin() ignored SIGINT and SIGTERM and kept a core busy when idle.
     A node with a ``run(spin, stopped)`` method runs its own loop (the plant's ticks).
+    Leaving is bounded too: if destroying the node and shutting rclpy and DDS down
+    take longer than SHUTDOWN_LIMIT (seen once here: a replay's process hung in Fast
+    DDS after its work was done), the process exits anyway with its code, saying so.
     """
     stop: list[bool] = []
     previous = {sig: signal.signal(sig, lambda *_: stop.append(True))
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
+    code = 0
     try:
         check_parameter_files(sys.argv[1:] if args is None else args)
         try:
@@ -92,19 +101,43 @@ def run_node(make: Callable[[], Node], name: str, args: Sequence[str] | None = N
 
         runner = getattr(node, "run", None)
         if runner is not None:
-            return runner(spin, stopped)
-        while not stopped():
-            spin(SPIN_STEP)
-        return 0
+            code = runner(spin, stopped)
+        else:
+            while not stopped():
+                spin(SPIN_STEP)
     except GearWhineError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr, flush=True)
-        return getattr(exc, "exit_code", EXIT_USAGE)
+        code = getattr(exc, "exit_code", EXIT_USAGE)
     except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
+        code = 0
     finally:
+        guard = _exit_within(SHUTDOWN_LIMIT, name, lambda: code)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         if node is not None:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        guard.cancel()
+        # The interpreter's own exit (DDS teardown in atexit handlers) is bounded as well.
+        atexit.register(_bound_exit, name, lambda: code)
+    return code
+
+
+def _exit_within(seconds: float, name: str, code: Callable[[], int]) -> threading.Timer:
+    """The process ends within `seconds` unless the returned timer is cancelled first."""
+
+    def leave() -> None:
+        print(f"{name}: warning: shutting down took over {seconds:g} s; leaving anyway",
+              file=sys.stderr, flush=True)
+        os._exit(code())
+
+    timer = threading.Timer(seconds, leave)
+    timer.daemon = True  # it must not itself keep the process alive
+    timer.start()
+    return timer
+
+
+def _bound_exit(name: str, code: Callable[[], int]) -> None:
+    with contextlib.suppress(RuntimeError):  # newer Pythons start no thread this late
+        _exit_within(SHUTDOWN_LIMIT, name, code)
