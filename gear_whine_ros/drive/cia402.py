@@ -11,10 +11,10 @@ quantised to per mille; at close zero torque, then SWITCHED ON (torque off).
 
 The emulated drive is a canopen `LocalNode` (it answers SDO) whose RPDO handler runs
 the CiA 402 state machine on the controlword, applies the target torque only in
-OPERATION ENABLED and mode 10 and while RPDOs keep coming (its watchdog: a killed
-controller leaves the motor at zero torque, as a drive's RPDO timeout / 0x6007
-reaction does), and answers each RPDO with TPDO1; it runs in the network's own
-thread, as a drive runs on its own.
+OPERATION ENABLED and mode 10 and while RPDOs keep coming (a wall-clock RPDO timeout:
+a killed controller leaves the motor at zero torque, as a real drive's
+communication-loss reaction, configured there, should), and answers each RPDO with
+TPDO1; it runs in the network's own thread, as a drive runs on its own.
 """
 
 from __future__ import annotations
@@ -56,6 +56,28 @@ def load_od(node_id: int, path=EDS) -> canopen.ObjectDictionary:
     except Exception as exc:  # the EDS parser's errors: not a usable file
         raise InputFileError(f"object dictionary {path}: {' '.join(str(exc).split())}") \
             from None
+
+
+RPDO1_OBJECTS = (0x6040, 0x6071, 0x6060)  # what the sink writes, in this order (_RPDO)
+TPDO1_OBJECTS = (0x6041, 0x6077, 0x6061)
+
+
+def check_mapping(od: canopen.ObjectDictionary, path) -> None:
+    """The EDS must map RPDO1 and TPDO1 as this module sends and reads them."""
+    for mapping, objects, what in ((0x1600, RPDO1_OBJECTS, "RPDO1"),
+                                   (0x1A00, TPDO1_OBJECTS, "TPDO1")):
+        try:
+            entry = od[mapping]
+            count = entry[0].default
+            mapped = tuple(entry[i].default >> 16 for i in range(1, count + 1))
+        except (KeyError, TypeError):
+            raise InputFileError(f"object dictionary {path}: no {what} mapping "
+                                 f"0x{mapping:04X}") from None
+        if mapped != objects:
+            raise InputFileError(
+                f"object dictionary {path}: {what} maps "
+                f"{', '.join(f'0x{o:04X}' for o in mapped)}, the sink needs "
+                f"{', '.join(f'0x{o:04X}' for o in objects)}")
 
 
 def per_mille(torque: float, rated: float) -> int:
@@ -138,7 +160,9 @@ class Cia402Sink:
             raise ParameterError(f"rated torque {rated_torque!r} must be > 0 N m")
         self.rated, self.guard, self.clock = rated_torque, guard, clock
         self.network = canopen.Network(bus)
-        self.node = canopen.BaseNode402(node_id, load_od(node_id, eds))
+        od = load_od(node_id, eds)
+        check_mapping(od, eds)
+        self.node = canopen.BaseNode402(node_id, od)
         self.network.add_node(self.node)
         self.network.connect()
         self.latest: float | None = None
@@ -189,4 +213,5 @@ class Cia402Sink:
         self.guard.zero()
         with contextlib.suppress(can.CanError):  # a bus gone: the drive's watchdog zeroes it
             self._transmit(0, 0x07)
-        self.network.disconnect()
+        with contextlib.suppress(Exception):  # canopen re-raises its notifier's errors here
+            self.network.disconnect()

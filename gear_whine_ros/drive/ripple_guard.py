@@ -12,8 +12,10 @@ a `RippleGuard` before any sink encodes it:
 * `zero()` is what the last frame of a shutdown carries.
 
 The fade is a gain g in [0, 1] moving towards its target (1: enabled, inputs fresh,
-command finite; else 0) at 1/fade_time per second, so a stale input ends at exactly
-zero within fade_time after the watchdog expired: watchdog + fade_time in all.
+command finite; else 0) at 1/fade_time per second, and the slew limit is checked to
+allow that (slew_rate >= limit / fade_time), so a stale input ends at exactly zero
+within fade_time after the watchdog expired: watchdog + fade_time in all, plus up to
+one frame until the watchdog is noticed.
 """
 
 from __future__ import annotations
@@ -40,6 +42,11 @@ class GuardConfig:
                     and math.isfinite(value) and value > 0):
                 raise ParameterError(f"drive parameter '{name}' = {value!r} must be a finite "
                                      "number > 0")
+        if self.slew_rate * self.fade_time < self.limit:
+            raise ParameterError(
+                f"drive parameters: slew_rate {self.slew_rate:g} N m/s cannot take the ripple "
+                f"from the limit {self.limit:g} N m to zero within fade_time "
+                f"{self.fade_time:g} s (need slew_rate >= limit / fade_time)")
 
     @property
     def stop_time(self) -> float:

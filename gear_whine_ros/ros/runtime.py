@@ -112,13 +112,15 @@ def run_node(make: Callable[[], Node], name: str, args: Sequence[str] | None = N
         code = 0
     finally:
         guard = _exit_within(SHUTDOWN_LIMIT, name, lambda: code)
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-        guard.cancel()
+        try:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+            if node is not None:
+                node.destroy_node()
+            if rclpy.ok():
+                rclpy.shutdown()
+        finally:
+            guard.cancel()  # an in-process caller (a test) must not be ended later
         # The interpreter's own exit (DDS teardown in atexit handlers) is bounded as well.
         atexit.register(_bound_exit, name, lambda: code)
     return code

@@ -115,7 +115,14 @@ class CanDriveSink:
                 if not isinstance(p.value, bool):
                     return SetParametersResult(successful=False,
                                                reason="drive.enabled must be true or false")
+                fault = getattr(self.sink, "fault", None)
+                if p.value and fault is not None:  # a drive fault latches: restart the node
+                    return SetParametersResult(successful=False,
+                                               reason=f"the drive reported a fault: {fault}")
                 self.guard.set_enabled(p.value)  # fades in or out, never a step
+            elif p.name.startswith("drive."):  # limits and bus: fixed while running
+                return SetParametersResult(successful=False, reason=f"{p.name} is set at "
+                                           "start only (restart the node to change it)")
         return SetParametersResult(successful=True)
 
     def _service(self) -> None:

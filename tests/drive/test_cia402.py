@@ -100,6 +100,10 @@ def test_bad_cia402_configuration_is_a_clear_error(tmp_path) -> None:
     with pytest.raises(InputFileError, match="object dictionary not found"):
         load_od(NODE, tmp_path / "absent.eds")
     assert EDS.is_file()
+    other = tmp_path / "other.eds"  # an RPDO1 mapping the sink does not write
+    other.write_text(EDS.read_text().replace("DefaultValue=0x60710010", "DefaultValue=0x607A0020"))
+    with pytest.raises(InputFileError, match="RPDO1 maps"):
+        Cia402Sink(None, NODE, RATED, RippleGuard(GuardConfig()), eds=other)
     channel = f"cia402-{uuid.uuid4()}"
     bus = open_bus("virtual", channel)
     try:

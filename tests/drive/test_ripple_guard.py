@@ -70,7 +70,8 @@ def test_disable_and_enable_fade_and_shutdown_is_zero() -> None:
 
 
 @pytest.mark.parametrize("bad", [dict(limit=0.0), dict(slew_rate=-1.0),
-                                 dict(watchdog=math.nan), dict(fade_time=True)])
+                                 dict(watchdog=math.nan), dict(fade_time=True),
+                                 dict(limit=20.0, slew_rate=100.0, fade_time=0.02)])
 def test_bad_guard_parameters_are_refused(bad: dict) -> None:
     with pytest.raises(ParameterError, match="drive parameter"):
         GuardConfig(**bad)

@@ -87,6 +87,11 @@ def test_frames_are_limited_fade_on_stale_input_and_disable_and_end_at_zero(cont
         marks["disabled"] = time.time()
         node.set_parameters([Parameter("drive.enabled", value=False)])
         run(0.2, feeding=True)
+        # The limits are fixed while running, and a drive fault latches.
+        assert not node.set_parameters([Parameter("drive.limit", value=1.0)])[0].successful
+        node.sink.sink.fault = "ODrive node 1: axis error 0x40, axis state 1"
+        refused = node.set_parameters([Parameter("drive.enabled", value=True)])[0]
+        assert not refused.successful and "axis error" in refused.reason
     finally:
         ex.shutdown()
         node.destroy_node()
