@@ -181,7 +181,15 @@ def test_killing_the_fxlms_mid_run_leaves_the_plant_on_steady_torque(tmp_path: P
     last_ripple = data[TORQUE_RIPPLE.name]["wrench.torque.z"][-1]
     assert abs(last_ripple) > 0  # the controller was running when it died
     fade = run.setup.plant.ripple_fade / run.setup.rig.sensor_period
-    np.testing.assert_array_equal(applied[ripples + int(fade) + 1:], 0.0)  # faded, then zero
+    # The plant applied every ripple it received; the bag may lack the last few hundred
+    # (the recorder trails by up to recorder_window ticks, and what the killed process
+    # had not yet delivered to it is gone with it). After the last one: a fade, then 0.
+    last = int(np.flatnonzero(applied)[-1])
+    assert ripples <= last + 1 <= ripples + run.setup.plant.recorder_window + fade + 1
+    np.testing.assert_array_equal(applied[last + 1:], 0.0)
+    tail = np.abs(applied[last - int(fade) + 2 : last + 1])
+    assert np.all(np.diff(tail) <= 1e-12)  # a fade: |ripple| never grows on the way to 0
+    assert ticks - last > 1000  # and the plant went on without the FxLMS
     print(f"\nFxLMS killed after {ripples} ticks; the plant ran to {ticks}, the ripple "
           f"faded to zero within {fade:.0f} ticks")
 
