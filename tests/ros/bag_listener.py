@@ -10,6 +10,7 @@ SECONDS of quiet after the last message (or FIRST_WAIT without any message).
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 
@@ -42,9 +43,10 @@ def main(out: str, quiet: float, topics: list[str]) -> int:
             last = time.monotonic()
     with open(out, "w") as f:
         json.dump(got, f)
-    node.destroy_node()
-    rclpy.shutdown()
-    return 0
+    # The result is written; no teardown: twice in CI a listener of /clock hung in Fast
+    # DDS's teardown after this point (the nodes' own exits are bounded by run_node).
+    sys.stdout.flush()
+    os._exit(0)
 
 
 if __name__ == "__main__":
