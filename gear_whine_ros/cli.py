@@ -27,6 +27,21 @@ ERROR_SIGNAL_CHOICES = ("gear_angular_acceleration", "gear_angular_velocity",
 
 _table_points = int_in(8, 1_000_000)
 _port = int_in(0, 65535, "a port number")
+_block_size = int_in(1, 1000, "a number of samples")
+# Mirrors transport.TRANSPORTS (kept literal so --help needs no numba import).
+TRANSPORT_CHOICES = ("blocks", "samples")
+
+
+def _transport_arguments(p: argparse.ArgumentParser) -> None:
+    """How samples and commands travel (read back by _transport); see transport.py."""
+    p.add_argument("--transport", choices=TRANSPORT_CHOICES,
+                   help="blocks: samples in blocks, the PID once per block, the ripple "
+                        "synthesised by the motor from harmonic coefficients (the default, "
+                        "real time at 10 kHz); samples: a message and a held ripple sample "
+                        "per period (the paper's timing)")
+    p.add_argument("--block-size", type=_block_size, metavar="N",
+                   help="samples per block (default 10; with samples transport only the "
+                        "recording's batch)")
 
 
 def _fxlms_arguments(p: argparse.ArgumentParser) -> None:
@@ -73,6 +88,7 @@ def _parser() -> argparse.ArgumentParser:
     _fxlms_arguments(sim)
     sim.add_argument("--control-start", type=float, default=0.5, metavar="S",
                      help="baseline warm-up before the controller switches on [s]")
+    _transport_arguments(sim)
 
     ana = sub.add_parser("analyze", help="order amplitudes, PSDs, TE, forces of a bag",
                          description="Analyse a rig bag over a steady window; print a table, "
@@ -107,6 +123,7 @@ def _parser() -> argparse.ArgumentParser:
     rig.add_argument("--domain-id", type=int, metavar="N",
                      help="ROS_DOMAIN_ID of the graph, 0-232 (default: the environment's, "
                           "else 0)")
+    _transport_arguments(rig)
     rig.add_argument("--quiet", action="store_true", help="no live node output")
     rig.add_argument("--foxglove", type=_port, nargs="?", const=8765, metavar="PORT",
                      help="also start the Foxglove live view (foxglove_node) on "
@@ -121,6 +138,7 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--out", metavar="FILE", required=True,
                        help="table file (a directory for --error all)")
     ident.add_argument("--config", metavar="FILE")
+    _transport_arguments(ident)
 
     params = sub.add_parser("params", help="print every rig parameter with default and source")
     params.add_argument("--format", choices=("markdown",), default="markdown")
@@ -149,6 +167,7 @@ def _parser() -> argparse.ArgumentParser:
     what.add_argument("--out", metavar="DIR", help="write the figure DIR/whatif.png")
     what.add_argument("--config", metavar="FILE",
                       help="the run's parameter file (for teeth_gear; default the paper's)")
+    _transport_arguments(what)
     cli_bags.add_parsers(sub)
     return parser
 
@@ -192,23 +211,43 @@ def _dispatch(args: argparse.Namespace) -> int:
     return commands[args.command](args)  # argparse only lets known commands through
 
 
-def _load(config: str | None, overrides: dict[str, float]):
-    """Rig parameters and PID gains from a node-graph parameter file (config/rig.yaml)."""
+def _sections(config: str | None) -> dict:
     from pathlib import Path
 
-    from gear_whine_ros.control.pid import PidGains
     from gear_whine_ros.graph import load_graph_parameters
+
+    return (load_graph_parameters((Path(config),)) if config
+            else {"plant_node": {}, "pid_node": {}})
+
+
+def _pick(values: dict, cls: type) -> dict:
+    names = {f.name for f in dataclasses.fields(cls)}
+    return {k: v for k, v in values.items() if k in names}
+
+
+def _load(config: str | None, overrides: dict[str, float]):
+    """Rig parameters and PID gains from a node-graph parameter file (config/rig.yaml)."""
+    from gear_whine_ros.control.pid import PidGains
     from gear_whine_ros.physics.parameters import RigParameters
 
-    sections = (load_graph_parameters((Path(config),)) if config
-                else {"plant_node": {}, "pid_node": {}})
+    sections = _sections(config)
     origin = config or "command line"
-    rig_names = {f.name for f in dataclasses.fields(RigParameters)}
-    plant = {k: v for k, v in sections["plant_node"].items() if k in rig_names}
-    gain_names = {f.name for f in dataclasses.fields(PidGains)}
-    pid = {k: v for k, v in sections["pid_node"].items() if k in gain_names}
+    plant = _pick(sections["plant_node"], RigParameters)
     params = RigParameters.from_mapping({**plant, **overrides}, origin=origin)
-    return params, PidGains.from_mapping(pid, origin=origin)
+    return params, PidGains.from_mapping(_pick(sections["pid_node"], PidGains), origin=origin)
+
+
+def _transport(args: argparse.Namespace):
+    """The transport of the options, else of the parameter file, else the default."""
+    from gear_whine_ros.transport import Transport
+
+    values = _pick(_sections(getattr(args, "config", None))["plant_node"], Transport)
+    if args.transport is not None:
+        values["transport"] = args.transport
+    if args.block_size is not None:
+        values["block_size"] = args.block_size
+    return Transport.from_mapping(values, origin=getattr(args, "config", None)
+                                  or "command line")
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -220,12 +259,14 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.rate is not None:
         overrides["sensor_rate"] = args.rate
     params, gains = _load(args.config, overrides)
-    control = _control(args, params)
+    transport = _transport(args)
+    control = _control(args, params, transport)
     if args.out is not None:
         check_output_dir(args.out)  # refuse before spending minutes simulating
     result = simulate(params, args.duration, gains, out=args.out, progress=not args.quiet,
-                      keep_rows=False, control=control)
+                      keep_rows=False, control=control, transport=transport)
     print(format_summary(result.summary()))
+    print(f"transport               {_describe(transport)}")
     if result.controller is not None:
         c = result.controller
         print(f"FxLMS                   {c.config.error_signal}, orders "
@@ -241,7 +282,14 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _control(args: argparse.Namespace, params):
+def _describe(transport) -> str:
+    if transport.blocks:
+        return (f"blocks of {transport.block_size} (PID once per block, ripple "
+                "synthesised by the motor)")
+    return "samples (a held ripple sample per period)"
+
+
+def _control(args: argparse.Namespace, params, transport):
     """The FxLMS setup the simulate options ask for (None without a controller)."""
     fxlms_options = (args.error_signal, args.secondary_path, args.step_size, args.harmonics,
                      args.leakage, args.output_limit)
@@ -256,9 +304,10 @@ def _control(args: argparse.Namespace, params):
     from gear_whine_ros.simulate import Control
 
     signal = args.error_signal or CONTROLLERS[args.controller]
-    table = args.secondary_path or str(secondary_path_file(signal))
+    table = args.secondary_path or str(secondary_path_file(signal, transport.blocks))
     path = load_secondary_path(table)
     _warn_operating_point(table, {k: getattr(params, k) for k in OPERATING_POINT})
+    _warn_command_path(table, transport.blocks)
     if not 0.0 <= args.control_start < args.duration:
         raise GearWhineError(f"--control-start {args.control_start!r} must be in [0, "
                              f"{args.duration:g}) s (the run's duration)")
@@ -287,6 +336,19 @@ def _warn_operating_point(table: str, run: dict[str, float], tolerance: float = 
                       stacklevel=3)
 
 
+def _warn_command_path(table: str, blocks: bool) -> None:
+    """Warn if the table holds the other transport's command path (its phase is off)."""
+    from gear_whine_ros.identification import command_path_of
+
+    recorded = command_path_of(table)
+    if recorded is not None and recorded != blocks:
+        kind = "harmonic" if recorded else "held-sample"
+        warnings.warn(f"secondary path {table} holds the {kind} command path, the run uses "
+                      f"transport {'blocks' if blocks else 'samples'}: its phase is off by "
+                      "the hold (identify one for this transport: gear-whine identify "
+                      "--transport)", stacklevel=3)
+
+
 def _whatif(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -297,12 +359,15 @@ def _whatif(args: argparse.Namespace) -> int:
     from gear_whine_ros.whatif_report import figure, format_table
 
     params, _ = _load(args.config, {})
+    transport = _transport(args)
     signal = args.error_signal or CONTROLLERS[args.controller]
     config = FxlmsConfig(error_signal=signal, **_fxlms_options(args))  # refused before reading
-    table = args.secondary_path or str(secondary_path_file(signal))
+    table = args.secondary_path or str(secondary_path_file(signal, transport.blocks))
     path = load_secondary_path(table)
+    _warn_command_path(table, transport.blocks)
     recording = read_recording(args.bag, signal, params.teeth_gear)
-    result = what_if(recording, config, path, args.control_start, args.start, args.end)
+    result = what_if(recording, config, path, args.control_start, args.start, args.end,
+                     transport)
     # Measured from the bag, not set: a percent off is the same operating point.
     _warn_operating_point(table, {"mesh_frequency": result.mesh_frequency,
                                   "sensor_rate": 1.0 / recording.period}, tolerance=0.01)
@@ -373,8 +438,10 @@ def _identify(args: argparse.Namespace) -> int:
     from gear_whine_ros.control.fxlms import CONTROLLERS
     from gear_whine_ros.errors import InputFileError
     from gear_whine_ros.identification import ChirpSettings, describe, identify, sine_dwell
+    from gear_whine_ros.resources import secondary_path_file
 
     params, gains = _load(args.config, {})
+    transport = _transport(args)
     signals = (ERROR_SIGNAL_CHOICES if args.error == "all"
                else (CONTROLLERS.get(args.error, args.error),))
     out = Path(args.out)
@@ -383,15 +450,16 @@ def _identify(args: argparse.Namespace) -> int:
     if args.error != "all" and not (out.parent if str(out.parent) else Path(".")).is_dir():
         raise InputFileError(f"--out {out}: parent directory does not exist")
     settings = ChirpSettings()
-    paths = identify(params, gains, settings, signals)
+    paths = identify(params, gains, settings, signals, transport)
     for name, path in paths.items():
-        file = out / f"secondary_path_{name}.csv" if args.error == "all" else out
-        path.save(file, comment=describe(params, settings))
+        file = (secondary_path_file(name, transport.blocks, out) if args.error == "all"
+                else out)
+        path.save(file, comment=describe(params, settings, transport))
         print(f"{name} -> {file}")
         for h in (1, 2, 3):
             f = h * params.mesh_frequency
             s = path(f)
-            dwell = sine_dwell(params, name, h, gains=gains)
+            dwell = sine_dwell(params, name, h, gains=gains, transport=transport)
             i = int(abs(path.frequency - f).argmin())
             print(f"  order {h} ({f:g} Hz): |S| {abs(s):.5g}, "
                   f"{math.degrees(cmath.phase(s)):7.2f} deg, coherence {path.coherence[i]:.4f}; "

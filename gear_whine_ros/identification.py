@@ -1,10 +1,15 @@
 """Secondary-path identification on the rig: chirp through the motor, H1 with coherence.
 
 The PID holds the operating speed while a linear chirp torque is added to the ripple
-command (the FxLMS's own output slot, so the table holds exactly the path the
-controller sees: command timing, motor, rig, DAQ). The rig is deterministic, so the
-same run without the chirp is subtracted from the error signals: what is left is the
-response to the chirp alone, without the mesh's own vibration at the orders.
+where the FxLMS's output goes, so the table holds exactly the path the controller
+sees: command timing, motor, rig, DAQ. With samples transport that is the ripple
+command of each tick (held over the next period: the table holds the hold and the
+one-period delay); with blocks the motor's own ripple at every physics step (the
+harmonic-command path: the motor synthesises the ripple, there is no command slot), and
+H1 relates the chirp's value at each sample instant to the error sampled there. The rig
+is deterministic, so the same run without the chirp is subtracted from the error
+signals: what is left is the response to the chirp alone, without the mesh's own
+vibration at the orders.
 Then H1 = S_xy / S_xx and the coherence |S_xy|^2 / (S_xx S_yy) from Welch averages
 (Hann segments, 50 % overlap). Within a segment the chirp covers a narrow band, so
 the responses the periodically time-varying mesh scatters to f +- k f_mesh fall in
@@ -30,6 +35,7 @@ from gear_whine_ros.errors import InputFileError, read_text_file
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.simulate import Control, simulate
+from gear_whine_ros.transport import Transport
 
 
 @dataclass(frozen=True)
@@ -45,7 +51,8 @@ class ChirpSettings:
 
 
 def chirp(settings: ChirpSettings, rate: float) -> np.ndarray:
-    """The injected torque per tick: zero, then a Tukey-tapered linear chirp."""
+    """The injected torque at `rate` [Hz] (ticks or physics steps): zero, then a
+    Tukey-tapered linear chirp."""
     n_warm = round(settings.warmup * rate)
     t = np.arange(round(settings.sweep_time * rate)) / rate
     sweep = settings.amplitude * signal.chirp(t, settings.f_low, settings.sweep_time,
@@ -56,14 +63,18 @@ def chirp(settings: ChirpSettings, rate: float) -> np.ndarray:
 
 def identify(params: RigParameters, gains: PidGains | None = None,
              settings: ChirpSettings | None = None,
-             signals: tuple[str, ...] = tuple(ERROR_COLUMNS)) -> dict[str, SecondaryPath]:
-    """S(f) from the ripple command to each error signal, by H1 with coherence."""
+             signals: tuple[str, ...] = tuple(ERROR_COLUMNS),
+             transport: Transport | None = None) -> dict[str, SecondaryPath]:
+    """S(f) from the ripple to each error signal, by H1 with coherence (see the module
+    docstring for the command path each transport has)."""
     settings = settings or ChirpSettings()
+    transport = transport or Transport()
     rate = params.sensor_rate
-    u = chirp(settings, rate)
-    duration = len(u) / rate
-    base = simulate(params, duration, gains, progress=False)
-    run = simulate(params, duration, gains, progress=False, injection=u)
+    per_tick = params.substeps if transport.blocks else 1
+    u = chirp(settings, rate * per_tick)
+    duration = len(u) / (rate * per_tick)
+    base = simulate(params, duration, gains, progress=False, transport=transport)
+    run = simulate(params, duration, gains, progress=False, injection=u, transport=transport)
     sweep = slice(round(settings.warmup * rate), None)
     x = run.torque_ripple[sweep]
     nperseg = round(rate / settings.resolution)
@@ -86,8 +97,10 @@ def identify(params: RigParameters, gains: PidGains | None = None,
 
 def sine_dwell(params: RigParameters, error_signal: str, harmonic: int,
                amplitude: float = 1.0, gains: PidGains | None = None,
-               settle: float = 0.3, periods: int = 100) -> complex:
+               settle: float = 0.3, periods: int = 100,
+               transport: Transport | None = None) -> complex:
     """S at harmonic h of the mesh order by a dwell locked to the encoder's mesh phase."""
+    transport = transport or Transport()
     rate = params.sensor_rate
     order_hz = harmonic * params.mesh_frequency
     flat = SecondaryPath(np.array([0.0, 2.0 * order_hz]), np.ones(2, dtype=complex),
@@ -95,16 +108,19 @@ def sine_dwell(params: RigParameters, error_signal: str, harmonic: int,
     config = FxlmsConfig(error_signal=error_signal, harmonics=(harmonic,),
                          output_limit=10.0 * amplitude)
     duration = settle + periods / params.mesh_frequency
-    base = simulate(params, duration, gains, progress=False)
-    # The FxLMS with fixed weights (w_cos = A): exactly A cos(h phi) from the encoder.
+    base = simulate(params, duration, gains, progress=False, transport=transport)
+    # The FxLMS with fixed weights (w_cos = A): exactly A cos(h phi) from the encoder,
+    # sampled per tick (samples) or synthesised by the motor (blocks).
     control = Control(config, flat, start_time=0.0, initial_weights=(amplitude, 0.0),
                       adapt=False)
-    dwell = simulate(params, duration, gains, progress=False, control=control)
+    dwell = simulate(params, duration, gains, progress=False, control=control,
+                     transport=transport)
     col = ERROR_COLUMNS[error_signal]
     n = round(periods * rate / params.mesh_frequency)
     diff = (dwell.rows[:, col] - base.rows[:, col])[-n:]
     phase = params.teeth_gear * dwell.rows[-n:, kn.O_POS + 1]
-    # y(k) = A cos(h phi_k) is applied over the next period, like the FxLMS output.
+    # samples: y(k) = A cos(h phi_k) is applied over the next period, like the FxLMS
+    # output; blocks: the ripple is A cos(h phi) itself at every instant.
     return complex(2.0 / n * np.sum(diff * np.exp(-1j * harmonic * phase)) / amplitude)
 
 
@@ -120,16 +136,31 @@ def error_signal_of(controller: str) -> str:
 # Parameters recorded in a table's header: a run at another operating point should
 # identify its own table (the CLI warns when they differ).
 OPERATING_POINT = ("mesh_frequency", "load_torque", "sensor_rate", "time_step")
+# The header line naming the command path a table holds (the transport it is for).
+COMMAND_PATH = {True: "harmonic (transport blocks: the motor synthesises the ripple)",
+                False: "held samples (transport samples: one held sample per period)"}
 
 
-def describe(params: RigParameters, settings: ChirpSettings) -> str:
+def describe(params: RigParameters, settings: ChirpSettings,
+             transport: Transport | None = None) -> str:
     """Header lines of a table file: how and where it was identified."""
+    transport = transport or Transport()
     point = ", ".join(f"{name}: {getattr(params, name)!r}" for name in OPERATING_POINT)
     return (f"identified by gear-whine identify: H1 from a linear chirp "
             f"{settings.f_low:g}-{settings.f_high:g} Hz, {settings.amplitude:g} N m, "
             f"{settings.sweep_time:g} s, Welch {settings.resolution:g} Hz, baseline subtracted\n"
             f"operating point: {point}\n"
+            f"command path: {COMMAND_PATH[transport.blocks]}\n"
             "unit: error signal unit per N m of torque-ripple command")
+
+
+def command_path_of(path: str) -> bool | None:
+    """True (harmonic) or False (held samples) from a table's header; None: not stated."""
+    for line in read_text_file(Path(path), "secondary path").splitlines():
+        if line.startswith("# command path:"):
+            text = line.split(":", 1)[1].strip()
+            return next((b for b, name in COMMAND_PATH.items() if name == text), None)
+    return None
 
 
 def operating_point_of(path: str) -> dict[str, float]:

@@ -7,6 +7,8 @@
   it cost 10x the arithmetic (measured 82 ns vs 8 ns per call).
 * fast-math without the no-NaN/no-inf assumptions, so a NaN still propagates to the
   checks outside the kernel; ``error_model="numpy"`` drops the zero-division checks.
+* ``nogil=True``: compiled code touches no Python object, so it lets go of the GIL;
+  a node's DDS threads and timers run while its physics or controller computes.
 """
 
 import hashlib
@@ -16,14 +18,14 @@ from numba import njit
 
 FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
-kernel_jit = njit(cache=True, _nrt=False, fastmath=FAST, error_model="numpy")
+kernel_jit = njit(cache=True, _nrt=False, fastmath=FAST, error_model="numpy", nogil=True)
 
 # The right-hand side and its helpers, called four times per RK4 step: numba compiles
 # each function on its own and LLVM does not inline across them; numba's IR inlining
 # into the step does (measured: kernel 19.9x -> 22.9x real time at the default step,
 # for about 2 s more of first compilation).
 kernel_inline = njit(cache=True, _nrt=False, fastmath=FAST, error_model="numpy",
-                     inline="always")
+                     nogil=True, inline="always")
 
 
 # numba's cache is checked against the file of each function only, not against the

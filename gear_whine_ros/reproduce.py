@@ -3,10 +3,14 @@
 `gear-whine reproduce --out DIR` writes
     DIR/secondary_paths/*.csv      identified tables (chirp, H1), with the dwell check
     DIR/bags/{baseline,A,B,C}/     the four recorded runs (rosbag2, MCAP)
+    DIR/bags/blocks/{baseline,A,B,C}/   the same in block transport
     DIR/figures/{A,B,C}/*.png      baseline vs controller, in the spirit of Figs. 6-10
     DIR/report.md                  one table, and finding by finding against the paper
-Every number in the report is computed from the bags by the same analysis that
-`gear-whine analyze` runs.
+The study runs in samples transport: the paper's timing (a ripple sample per period).
+A second table compares it with block transport (the graph's real-time default: the
+PID once per block, the ripple synthesised by the motor from coefficients sent once
+per block), each with its own identified table. Every number in the report is computed
+from the bags by the same analysis that `gear-whine analyze` runs.
 """
 
 from __future__ import annotations
@@ -24,10 +28,23 @@ from gear_whine_ros.errors import InputFileError
 from gear_whine_ros.identification import ChirpSettings, describe, identify, sine_dwell
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.simulate import Control, simulate
+from gear_whine_ros.transport import Transport
+from gear_whine_ros.whatif import residual_envelope, settled
 
 DURATION = 2.5  # [s] per run
 CONTROL_START = 0.5  # [s]
 RUNS = ("baseline", "A", "B", "C")
+STUDY = Transport("samples")  # the paper's timing
+BLOCKS = Transport()  # the graph's default, for the comparison
+
+
+@dataclass
+class TransportComparison:
+    """Per controller and transport: own-error attenuation at orders 1-3 [dB] and the
+    time [s] from switching on until every order stays below -20 dB (None: never)."""
+
+    attenuation: dict[tuple[str, str], np.ndarray]
+    convergence: dict[tuple[str, str], float | None]
 
 
 @dataclass
@@ -40,6 +57,7 @@ class Study:
     dwell_check: list[tuple[str, int, float, float]]  # signal, order, dB, deg
     wall_time: float
     run_wall_times: dict[str, float]
+    transports: TransportComparison | None = None
 
     def attenuation(self, run: str, label: str) -> np.ndarray:
         """Attenuation [dB] at orders 1-3 of a signal, baseline over controlled."""
@@ -90,38 +108,83 @@ def run_study(out: Path, params: RigParameters | None = None,
     log("identifying the secondary paths (chirp 50-1000 Hz, H1, baseline subtracted)")
     settings = ChirpSettings()
     signals = tuple(CONTROLLERS.values())
-    paths = identify(params, settings=settings, signals=signals)
+    paths = identify(params, settings=settings, signals=signals, transport=STUDY)
     dwell_check = []
     for controller, signal in CONTROLLERS.items():
         paths[signal].save(out / "secondary_paths" / f"secondary_path_{signal}.csv",
-                           comment=describe(params, settings))
+                           comment=describe(params, settings, STUDY))
         for order in (1, 2, 3):
             h1 = paths[signal](order * params.mesh_frequency)
-            dwell = sine_dwell(params, signal, order)
+            dwell = sine_dwell(params, signal, order, transport=STUDY)
             dwell_check.append((signal, order, 20 * math.log10(abs(h1) / abs(dwell)),
                                 math.degrees(np.angle(h1 / dwell))))
         log(f"  {controller}: {signal}")
-    data, results, walls = {}, {}, {}
     window = (duration - analysis.WINDOW, duration)
+    data, walls = _runs(params, paths, duration, out / "bags", STUDY, log)
+    results = {run: analysis.analyse(data[run], *window) for run in RUNS}
+    for run in RUNS[1:]:
+        analysis.figures({"baseline": data["baseline"], run: data[run]},
+                         {"baseline": window, run: window}, out / "figures" / run)
+    log("block transport (identifying its harmonic-command paths first)")
+    harmonic = identify(params, settings=settings, signals=signals, transport=BLOCKS)
+    for signal in signals:
+        harmonic[signal].save(out / "secondary_paths" /
+                              f"secondary_path_harmonic_{signal}.csv",
+                              comment=describe(params, settings, BLOCKS))
+    blocks, _ = _runs(params, harmonic, duration, out / "bags" / "blocks", BLOCKS, log)
+    comparison = compare_transports({STUDY.transport: data, BLOCKS.transport: blocks},
+                                    window)
+    return Study(params, results, data, dwell_check, time.perf_counter() - start, walls,
+                 comparison)
+
+
+def _runs(params: RigParameters, paths: dict, duration: float, bags: Path,
+          transport: Transport, log) -> tuple[dict[str, analysis.BagData], dict[str, float]]:
+    """Baseline, A, B and C recorded under `bags`, loaded; and their wall times."""
+    data, walls = {}, {}
+    bags.mkdir(exist_ok=True)
     for run in RUNS:
         control = None
         if run != "baseline":
             signal = CONTROLLERS[run]
             control = Control(FxlmsConfig(error_signal=signal), paths[signal],
                               start_time=CONTROL_START)
-        bag = out / "bags" / run
+        bag = bags / run
         result = simulate(params, duration, out=bag, progress=False, keep_rows=False,
-                          control=control)
+                          control=control, transport=transport)
         walls[run] = result.wall_time
         if result.controller is not None and result.controller.diverged:
             log(f"  {run}: the FxLMS diverged and was faded out")
         data[run] = analysis.load(bag, params.teeth_gear)
-        results[run] = analysis.analyse(data[run], *window)
-        log(f"  {run}: simulated {duration:g} s in {result.wall_time:.2f} s")
-    for run in RUNS[1:]:
-        analysis.figures({"baseline": data["baseline"], run: data[run]},
-                         {"baseline": window, run: window}, out / "figures" / run)
-    return Study(params, results, data, dwell_check, time.perf_counter() - start, walls)
+        log(f"  {run} ({transport.transport}): simulated {duration:g} s in "
+            f"{result.wall_time:.2f} s")
+    return data, walls
+
+
+ERROR_LABELS = {"A": "theta_g_ddot", "B": "y_g_ddot", "C": "theta_p_ddot"}
+
+
+def compare_transports(runs: dict[str, dict[str, analysis.BagData]],
+                       window: tuple[float, float]) -> TransportComparison:
+    """Each controller's own error against its transport's baseline: attenuation over
+    the window, convergence by the what-if's measure (blocks of 2 mesh periods)."""
+    attenuation, convergence = {}, {}
+    for transport, data in runs.items():
+        base = data["baseline"]
+        before = analysis.analyse(base, *window)
+        for run in RUNS[1:]:
+            label, d = ERROR_LABELS[run], data[run]
+            after = analysis.analyse(d, *window)
+            attenuation[run, transport] = 20 * np.log10(before.orders[label]
+                                                        / after.orders[label])
+            on = d.time >= CONTROL_START
+            times, residual = residual_envelope(d.time[on], d.theta_gear[on], d.teeth_gear,
+                                                base.signals[label][on],
+                                                d.signals[label][on], analysis.ORDERS)
+            each = [settled(times, residual[:, i], CONTROL_START)
+                    for i in range(len(analysis.ORDERS))]
+            convergence[run, transport] = None if None in each else max(each)
+    return TransportComparison(attenuation, convergence)
 
 
 SIGNAL_NAMES = {
@@ -142,7 +205,8 @@ def report(study: Study) -> str:
         "",
         f"Operating point: mesh frequency {s.params.mesh_frequency:g} Hz, load "
         f"{s.params.load_torque:g} N m, sensor and control rate {s.params.sensor_rate:g} Hz, "
-        f"RK4 step {s.params.step:.4g} s. Each run lasts {DURATION:g} s; the FxLMS "
+        f"RK4 step {s.params.step:.4g} s, samples transport (a torque-ripple sample held over "
+        f"each period, the paper's timing). Each run lasts {DURATION:g} s; the FxLMS "
         f"(orders 1-3, step size 20 1/s, i.e. a time constant of 0.1 s) switches on at "
         f"{CONTROL_START:g} s; every figure is taken over "
         f"{s.results['baseline'].window[0]:g}-{s.results['baseline'].window[1]:g} s, "
@@ -200,12 +264,40 @@ def report(study: Study) -> str:
     for signal, _order, db, deg in s.dwell_check:
         by_signal.setdefault(signal, []).append(f"{db:+.3f} dB, {deg:+.2f} deg")
     lines += [f"| `{sig}` | " + " | ".join(cells) + " |" for sig, cells in by_signal.items()]
+    if s.transports is not None:
+        lines += ["", *transport_table(s.transports, s.results["baseline"].window)]
     lines += ["", "Figures: `figures/A|B|C/psd.png` (PSDs, Figs. 7-9 a-d and 10 a/c/e) and "
               "`figures/A|B|C/time.png` (TE, F_N, torque ripple with K_m, friction loss; "
               "Figs. 6, 7-9 e-f, 10 b/d/f).", "", "## Against the paper's findings", ""]
     lines += [f"{i}. {text}" for i, text in enumerate(findings(s), start=1)]
     lines += ["", f"Wall time of the study: {s.wall_time:.1f} s."]
     return "\n".join(lines) + "\n"
+
+
+def transport_table(c: TransportComparison, window: tuple[float, float]) -> list[str]:
+    """The second table: samples against blocks transport, controller by controller."""
+    def cell(run: str, transport: str) -> str:
+        att = " / ".join(f"{a:.1f}" for a in c.attenuation[run, transport])
+        t = c.convergence[run, transport]
+        return f"{att} dB, {'never' if t is None else f'{t:.3f} s'}"
+
+    lines = [
+        "## Samples against blocks transport",
+        "",
+        f"Each controller's own error signal at orders 1 / 2 / 3 over {window[0]:g}-"
+        f"{window[1]:g} s against the baseline of the same transport, and the time from "
+        "switching on until every order stays below -20 dB (over blocks of 2 mesh "
+        f"periods). Blocks: {BLOCKS.block_size} samples per block, the PID once per block, "
+        "the ripple synthesised by the motor at every physics step from the coefficients "
+        "the FxLMS sends after each block, with the harmonic-command path's own table "
+        "(`secondary_paths/secondary_path_harmonic_*.csv`).",
+        "",
+        "| controller | error signal | samples | blocks |",
+        "|---|---|---|---|",
+    ]
+    lines += [f"| {run} | `{CONTROLLERS[run]}` | {cell(run, STUDY.transport)} | "
+              f"{cell(run, BLOCKS.transport)} |" for run in RUNS[1:]]
+    return lines
 
 
 def _mean(values: np.ndarray) -> float:

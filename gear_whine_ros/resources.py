@@ -25,6 +25,14 @@ def config_dir() -> Path:
         ) from None
 
 
-def secondary_path_file(error_signal: str) -> Path:
-    """The shipped secondary-path table of an error signal (default operating point)."""
-    return config_dir() / f"secondary_path_{error_signal}.csv"
+def secondary_path_file(error_signal: str, blocks: bool = True,
+                        directory: Path | None = None) -> Path:
+    """The shipped secondary-path table of an error signal (default operating point),
+    or its name in `directory`.
+
+    blocks: the harmonic-command path (block transport: the motor synthesises the
+    ripple, no command slot); else the per-sample command path (samples transport:
+    a torque sample held over the next period, one period late).
+    """
+    kind = "harmonic_" if blocks else ""
+    return (directory or config_dir()) / f"secondary_path_{kind}{error_signal}.csv"

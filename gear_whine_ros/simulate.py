@@ -11,12 +11,15 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from gear_whine_ros.bag.rig_bag import RigBagWriter, TickBatch
+from gear_whine_ros.bag.rig_bag import RigBagWriter
+from gear_whine_ros.bag.tick_assembly import TickAssembler, Ticks, ticks_batch
+from gear_whine_ros.block_loop import BlockLoop
 from gear_whine_ros.closed_loop import ClosedLoop
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
 from gear_whine_ros.control.pid import PidGains, PidSpeedController
@@ -27,9 +30,9 @@ from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import MESH, Plant
 from gear_whine_ros.progress import Progress
 from gear_whine_ros.topics import MESH_FIELDS
+from gear_whine_ros.transport import WEIGHT_DECIMATION, Transport, weights_due
 
 BATCH_TICKS = 2000  # ticks per compiled call and bag write: amortised, yet flushed often
-WEIGHT_DECIMATION = 10  # /fxlms/weights at a tenth of the tick rate
 MESH_COLUMN = {name: MESH.start + i for i, name in enumerate(MESH_FIELDS)}
 SETPOINT_TOLERANCE = 0.01  # a summary whose mesh frequency is further off says so
 
@@ -84,11 +87,14 @@ class SimulationResult:
     figures: dict[str, float]
     time: np.ndarray | None = None  # [s] sample instants
     rows: np.ndarray | None = None  # (N, kernel.N_OUT)
-    steady_torque: np.ndarray | None = None  # [N m]
+    steady_torque: np.ndarray | None = None  # [N m] applied from each tick on
     torque_ripple: np.ndarray | None = None  # [N m]
-    weights: np.ndarray | None = None  # (N, 2 harmonics) FxLMS weights after each tick
+    drive_torque: np.ndarray | None = None  # [N m] M_d
+    weights: np.ndarray | None = None  # (M, 2 harmonics) FxLMS weights as recorded
+    weights_time: np.ndarray | None = None  # [s] (M,) the ticks they follow
     counts: dict[str, int] = field(default_factory=dict)
     controller: FxlmsController | None = None
+    transport: Transport | None = None
 
     @property
     def real_time_factor(self) -> float:
@@ -138,6 +144,15 @@ class Control:
     adapt: bool = True  # False: the weights stay fixed (a sine dwell)
 
 
+def run_ticks(duration: float, period: float, transport: Transport) -> int:
+    """Ticks of a run of `duration` [s]: whole blocks in block transport (the nearest
+    number, at least one), so that every block is a control period."""
+    ticks = max(1, round(duration / period))
+    if transport.blocks:
+        ticks = max(1, round(ticks / transport.block_size)) * transport.block_size
+    return ticks
+
+
 def simulate(
     params: RigParameters,
     duration: float,
@@ -147,18 +162,23 @@ def simulate(
     keep_rows: bool = True,
     control: Control | None = None,
     injection: np.ndarray | None = None,
+    transport: Transport | None = None,
 ) -> SimulationResult:
     """Run plant + PID (+ FxLMS) for `duration` seconds of simulated time.
 
-    keep_rows=False holds only one batch in memory (long runs); the summary and the
-    bag are the same either way. injection: an extra torque per tick added to the
-    ripple command (secondary-path identification).
+    transport: how the controllers see the samples and command the motor
+    (transport.py; default blocks of 10, the graph's default). keep_rows=False holds
+    only one batch in memory (long runs); the summary and the bag are the same either
+    way. injection: an extra torque added to the ripple (secondary-path
+    identification), one value per tick with samples, per physics step with blocks.
     """
+    transport = transport or Transport()
     gains = gains or PidGains()
     plant = Plant(params)
     check_pid_can_hold(plant, gains)
-    ticks = max(1, round(duration / plant.period))
-    pid = PidSpeedController(gains, plant.target_gear_speed, plant.period)
+    ticks = run_ticks(duration, plant.period, transport)
+    pid = PidSpeedController(gains, plant.target_gear_speed,
+                             plant.period * transport.control_block)
     if params.start == "feedforward":
         pid.preset(plant.static_drive_torque, plant.target_gear_speed)
     fxlms = None
@@ -168,35 +188,31 @@ def simulate(
         if control.initial_weights is not None:
             fxlms.weights[:] = control.initial_weights
         fxlms.adapting = control.adapt
-    loop = ClosedLoop(plant, pid, fxlms,
-                      enable_tick=round(control.start_time / plant.period) if control else 0)
-    if injection is not None and len(injection) != ticks:
-        raise ValueError(f"injection has {len(injection)} ticks, the run {ticks}")
-    size = ticks if keep_rows else min(ticks, BATCH_TICKS)
-    rows = np.zeros((size, kn.N_OUT))
-    steady = np.zeros(size)
-    ripple = np.zeros(size)
-    weights = np.zeros((size, len(loop.fxlms.weights)))
+    enable_tick = round(control.start_time / plant.period) if control else 2**62
+    per = plant.steps if transport.blocks else 1
+    if injection is not None and len(injection) != ticks * per:
+        unit = "physics steps" if transport.blocks else "ticks"
+        raise ValueError(f"injection has {len(injection)} values, the run {ticks * per} "
+                         f"{unit}")
     summary = RunningSummary(min(0.5, 0.5 * ticks * plant.period), params.teeth_gear)
     weight_fields = fxlms.weight_fields() if fxlms is not None else None
     writer = (RigBagWriter(check_output_dir(out), weight_fields=weight_fields)
               if out is not None else None)
     bar = Progress(ticks * plant.period, "simulate") if progress else None
-    loop.run(rows[:0], steady[:0], ripple[:0], weights[:0])  # compile outside the timing
+    batches = (_block_batches(plant, pid, fxlms, enable_tick, transport.block_size, ticks,
+                              injection) if transport.blocks
+               else _sample_batches(plant, pid, fxlms, enable_tick, ticks, injection))
+    kept: list[Ticks] = []
     start = time.perf_counter()
     try:
-        for lo in range(0, ticks, BATCH_TICKS):
-            hi = min(lo + BATCH_TICKS, ticks)
-            at = slice(lo, hi) if keep_rows else slice(0, hi - lo)
-            loop.run(rows[at], steady[at], ripple[at], weights[at],
-                     None if injection is None else injection[lo:hi])
-            times = np.arange(lo + 1, hi + 1) * plant.period
-            summary.add(times, rows[at], steady[at])
+        for batch in batches:
+            summary.add(batch.stamps * 1e-9, batch.rows, batch.applied[:, 0])
             if writer is not None:
-                _write(writer, times, rows[at], steady[at], ripple[at],
-                       weights[at] if fxlms is not None else None, lo)
+                writer.write(ticks_batch(batch, with_weights=fxlms is not None))
+            if keep_rows:
+                kept.append(batch)
             if bar is not None:
-                bar.update(hi * plant.period)
+                bar.update(plant.ticks * plant.period)
     finally:
         if bar is not None:
             bar.close()
@@ -205,35 +221,65 @@ def simulate(
     wall = time.perf_counter() - start
     result = SimulationResult(params, ticks * plant.period, wall, summary.figures(),
                               counts=dict(writer.counts) if writer is not None else {},
-                              controller=fxlms)
+                              controller=fxlms, transport=transport)
     if keep_rows:
-        result.time = np.arange(1, ticks + 1) * plant.period
-        result.rows, result.steady_torque, result.torque_ripple = rows, steady, ripple
-        result.weights = weights
+        result.time = np.concatenate([b.stamps for b in kept]) * 1e-9
+        result.rows = np.concatenate([b.rows for b in kept])
+        applied = np.concatenate([b.applied for b in kept])
+        result.steady_torque, result.torque_ripple = applied[:, 0], applied[:, 1]
+        result.drive_torque = applied[:, 2]
+        result.weights = np.concatenate([b.weights for b in kept])
+        result.weights_time = np.concatenate([b.weights_stamps for b in kept]) * 1e-9
     return result
 
 
-def _write(writer: RigBagWriter, times: np.ndarray, r: np.ndarray, steady: np.ndarray,
-           ripple: np.ndarray, weights: np.ndarray | None, first: int) -> None:
-    stamps = np.round(times * 1e9).astype(np.int64)
-    every = None
-    if weights is not None:  # the ticks whose global index is a multiple of the decimation
-        every = np.nonzero((np.arange(first, first + len(times)) + 1) % WEIGHT_DECIMATION == 0)[0]
-    writer.write(TickBatch(
-        time_ns=stamps,
-        position=r[:, kn.O_POS : kn.O_POS + 4],
-        velocity=r[:, kn.O_VEL : kn.O_VEL + 4],
-        gear_bearing_accel=r[:, kn.O_ACC : kn.O_ACC + 2],
-        pinion_bearing_accel=r[:, kn.O_ACC + 2 : kn.O_ACC + 4],
-        gear_angular_accel=r[:, kn.O_ALPHA + 1],
-        pinion_angular_accel=r[:, kn.O_ALPHA + 2],
-        steady_torque=steady,
-        torque_ripple=ripple,
-        drive_torque=steady + ripple,
-        mesh=r[:, MESH],
-        weights=None if every is None else weights[every],
-        weights_time_ns=None if every is None else stamps[every],
-    ))
+def _stamps(first: int, n: int, period: float) -> np.ndarray:
+    """Stamps [ns] of ticks first..first+n-1 as every node computes them: round(k T 1e9)."""
+    return np.round(np.arange(first, first + n) * period * 1e9).astype(np.int64)
+
+
+def _sample_batches(plant: Plant, pid: PidSpeedController, fxlms: FxlmsController | None,
+                    enable_tick: int, ticks: int, injection: np.ndarray | None
+                    ) -> Iterator[Ticks]:
+    """Per-sample transport: the compiled closed loop, BATCH_TICKS ticks per call."""
+    loop = ClosedLoop(plant, pid, fxlms, enable_tick=enable_tick if fxlms else 0)
+    n = min(ticks, BATCH_TICKS)
+    rows, steady, ripple = np.zeros((n, kn.N_OUT)), np.zeros(n), np.zeros(n)
+    weights = np.zeros((n, len(loop.fxlms.weights)))
+    loop.run(rows[:0], steady[:0], ripple[:0], weights[:0])  # compile outside the timing
+    for lo in range(0, ticks, BATCH_TICKS):
+        m = min(lo + BATCH_TICKS, ticks) - lo
+        loop.run(rows[:m], steady[:m], ripple[:m], weights[:m],
+                 None if injection is None else injection[lo : lo + m])
+        stamps = _stamps(lo + 1, m, plant.period)
+        # The ticks whose global index is a multiple of the decimation.
+        every = np.nonzero((np.arange(lo, lo + m) + 1) % WEIGHT_DECIMATION == 0)[0]
+        yield Ticks(stamps, rows[:m].copy(),
+                    np.column_stack([steady[:m], ripple[:m], steady[:m] + ripple[:m]]),
+                    stamps[every], weights[every].copy())
+
+
+def _block_batches(plant: Plant, pid: PidSpeedController, fxlms: FxlmsController | None,
+                   enable_tick: int, block_size: int, ticks: int,
+                   injection: np.ndarray | None) -> Iterator[Ticks]:
+    """Block transport: BlockLoop block by block, paired into ticks by a TickAssembler."""
+    loop = BlockLoop(plant, pid, block_size, fxlms, enable_tick)
+    assembler = TickAssembler(len(fxlms.weights) if fxlms else 0)
+    per_block = block_size * plant.steps
+    batch_ns = BATCH_TICKS * plant.period * 1e9
+    for b in range(ticks // block_size):
+        first = b * block_size + 1
+        rows, applied = loop.step(None if injection is None
+                                  else injection[b * per_block : (b + 1) * per_block])
+        stamps = _stamps(first - 1, block_size + 1, plant.period)
+        assembler.add_sensors(stamps[1:], rows)
+        assembler.add_applied(stamps[:-1], applied)
+        if fxlms is not None and weights_due(first, first + block_size - 1):
+            assembler.add_weights(int(stamps[-1]), fxlms.weights)
+        if assembler.complete - assembler.written >= batch_ns:
+            yield assembler.take()
+    assembler.add_applied(_stamps(ticks, 1, plant.period), np.array([loop.applied_now()]))
+    yield assembler.take(flush=True)
 
 
 def format_summary(s: dict[str, float]) -> str:

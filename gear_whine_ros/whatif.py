@@ -31,7 +31,7 @@ import numpy as np
 from gear_whine_ros import analysis
 from gear_whine_ros.bag.rig_bag import read_rig_bag
 from gear_whine_ros.control.fxlms import S_DIVERGED, S_ENABLED, FxlmsConfig, FxlmsController
-from gear_whine_ros.control.observer import observe
+from gear_whine_ros.control.observer import observe, observe_block
 from gear_whine_ros.control.secondary_path import SecondaryPath
 from gear_whine_ros.errors import InputFileError
 from gear_whine_ros.jit import kernel_jit
@@ -42,6 +42,7 @@ from gear_whine_ros.topics import (
     PINION_ANGULAR_ACCEL,
     TORQUE_RIPPLE,
 )
+from gear_whine_ros.transport import Transport
 
 # Where each error signal is recorded: topic, field (velocity: the gear's column), unit.
 ERROR_FIELDS = {
@@ -60,13 +61,23 @@ MIN_TICKS = 100
 def _predict(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.ndarray,
              tim: np.ndarray, w: np.ndarray, s: np.ndarray, theta: np.ndarray,
              speed: np.ndarray, disturbance: np.ndarray, enable_at: int, error: np.ndarray,
-             ripple: np.ndarray, weights: np.ndarray) -> int:
-    """The whole record, sample by sample; returns the first diverged sample (-1: none)."""
+             ripple: np.ndarray, weights: np.ndarray, ticks: np.ndarray, block: int,
+             applied: np.ndarray) -> int:
+    """The whole record, sample by sample; returns the first diverged sample (-1: none).
+
+    block 0: samples transport; else blocks of that size, ending at the ticks (indices
+    from 1) that are multiples of it; applied: observe_block's coefficients in force.
+    """
     diverged_at = -1
     for n in range(theta.shape[0]):
         if n >= enable_at:
             s[S_ENABLED] = 1.0
-        y, e = observe(c, harmonics, tf, tre, tim, w, s, theta[n], speed[n], disturbance[n])
+        if block == 0:
+            y, e = observe(c, harmonics, tf, tre, tim, w, s, theta[n], speed[n],
+                           disturbance[n])
+        else:
+            y, e = observe_block(c, harmonics, tf, tre, tim, w, s, applied, theta[n],
+                                 speed[n], disturbance[n], ticks[n] % block == 0)
         error[n] = e
         ripple[n] = y
         for i in range(w.shape[0]):
@@ -166,9 +177,11 @@ def sliding_phasors(theta_gear: np.ndarray, x: np.ndarray, teeth_gear: int,
     return out
 
 
-def recorded_response(rec: Recording, path: SecondaryPath) -> tuple[np.ndarray, float]:
+def recorded_response(rec: Recording, path: SecondaryPath, blocks: bool = False
+                      ) -> tuple[np.ndarray, float]:
     """The recorded ripple's response in the error signal at the orders the table covers,
-    and the ripple's rms share beyond them (left in d)."""
+    and the ripple's rms share beyond them (left in d). blocks: the ripple was the
+    motor's synthesised one (the harmonic-command path: no period's delay)."""
     if rec.control_start is None:
         return np.zeros(len(rec.time)), 0.0
     f_mesh = rec.teeth_gear * rec.gear_speed / (2 * math.pi)
@@ -179,8 +192,8 @@ def recorded_response(rec: Recording, path: SecondaryPath) -> tuple[np.ndarray, 
                              "recording, the recorded ripple's response cannot be subtracted")
     phase = rec.teeth_gear * rec.theta_gear
     content = sliding_phasors(rec.theta_gear, rec.ripple, rec.teeth_gear, orders)
-    # Content of the ripple up to the previous sample reaches this one (S holds the delay).
-    content = np.vstack([np.zeros((1, len(orders))), content[:-1]])
+    if not blocks:  # the ripple commanded at the previous sample reaches this one
+        content = np.vstack([np.zeros((1, len(orders))), content[:-1]])
     response = np.zeros(len(phase))
     modelled = np.zeros(len(phase))
     for i, m in enumerate(orders):
@@ -242,8 +255,14 @@ class WhatIf:
 
 def what_if(rec: Recording, config: FxlmsConfig, path: SecondaryPath,
             control_start: float | None = None, start: float | None = None,
-            end: float | None = None) -> WhatIf:
-    """Run the FxLMS open loop over the recording (see the module docstring)."""
+            end: float | None = None, transport: Transport | None = None) -> WhatIf:
+    """Run the FxLMS open loop over the recording (see the module docstring).
+
+    transport: the recording's and the what-if's (default blocks of 10): with blocks
+    the controller's coefficients take effect from the end of each block on, and the
+    recorded ripple is the motor's synthesised one.
+    """
+    transport = transport or Transport()
     if control_start is None:
         control_start = rec.control_start
     if control_start is None:
@@ -268,7 +287,7 @@ def what_if(rec: Recording, config: FxlmsConfig, path: SecondaryPath,
     controlled = f_mesh[enable_at:]
     path.require(np.outer(config.harmonics, [controlled.min(), controlled.max()]).ravel(),
                  config.error_signal)
-    response, unmodelled = recorded_response(rec, path)
+    response, unmodelled = recorded_response(rec, path, transport.blocks)
     disturbance = rec.error - response
     n = len(rec.time)
     error, ripple = np.zeros(n), np.zeros(n)
@@ -276,7 +295,10 @@ def what_if(rec: Recording, config: FxlmsConfig, path: SecondaryPath,
     f = controller
     diverged = _predict(f.coefficients, f.harmonics, f.table_f, f.table_re, f.table_im,
                         f.weights, f.status, rec.theta_gear, rec.gear_speed, disturbance,
-                        enable_at, error, ripple, weights)
+                        enable_at, error, ripple, weights,
+                        np.round(rec.time / rec.period).astype(np.int64),
+                        transport.block_size if transport.blocks else 0,
+                        np.zeros(len(f.weights) + 1))
     orders = config.harmonics
     theta = rec.theta_gear[window]
     amp = {name: analysis.order_amplitudes(theta, x[window], rec.teeth_gear, orders)

@@ -218,8 +218,8 @@ def test_secondary_path_with_wrong_columns(tmp_path: Path) -> None:
 def test_step_size_over_the_bound(tmp_path: Path) -> None:
     result = gear_whine("simulate", "--duration", "0.6", "--controller", "A", "--step-size",
                         "500", cwd=tmp_path)
-    assert_user_error(result, "'step_size' = 500 1/s", "(0, 84.1] 1/s",
-                      "gear_angular_acceleration")
+    assert_user_error(result, "'step_size' = 500 1/s", "(0, 83.7] 1/s",
+                      "gear_angular_acceleration")  # the harmonic table's bound (blocks)
 
 
 def test_fxlms_options_need_a_controller(tmp_path: Path) -> None:

@@ -1,4 +1,8 @@
-"""FxLMS on the gear plant at 10 kHz: attenuation at the mesh orders, recorded weights."""
+"""FxLMS on the gear plant at 10 kHz: attenuation at the mesh orders, recorded weights.
+
+Every test runs in both transports: blocks (the ripple synthesised by the motor from
+coefficients sent once per block) and samples (a held ripple sample per tick).
+"""
 
 from __future__ import annotations
 
@@ -16,6 +20,7 @@ from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file
 from gear_whine_ros.simulate import Control, simulate
+from gear_whine_ros.transport import Transport
 
 START = 0.5  # controller on [s]
 END = START + 1.5  # "within 1.5 s of enabling"
@@ -29,16 +34,27 @@ def order_amplitudes(rows: np.ndarray, column: int, end: float, seconds: float =
     return analysis.order_amplitudes(rows[window, kn.O_POS + 1], rows[window, column], 70)
 
 
+@pytest.fixture(scope="module", params=["blocks", "samples"])
+def transport(request: pytest.FixtureRequest) -> Transport:
+    return Transport(request.param)
+
+
 @pytest.fixture(scope="module")
-def baseline() -> np.ndarray:
-    return simulate(RigParameters(), END, progress=False).rows
+def baseline(transport: Transport) -> np.ndarray:
+    return simulate(RigParameters(), END, progress=False, transport=transport).rows
 
 
-def run(controller: str) -> np.ndarray:
-    signal = CONTROLLERS[controller]
-    control = Control(FxlmsConfig(error_signal=signal),
-                      load_secondary_path(secondary_path_file(signal)), start_time=START)
-    result = simulate(RigParameters(), END, progress=False, control=control)
+def control_of(signal: str, transport: Transport, start: float = START) -> Control:
+    """The controller with the shipped table of its error signal and transport."""
+    return Control(FxlmsConfig(error_signal=signal),
+                   load_secondary_path(secondary_path_file(signal, transport.blocks)),
+                   start_time=start)
+
+
+def run(controller: str, transport: Transport) -> np.ndarray:
+    control = control_of(CONTROLLERS[controller], transport)
+    result = simulate(RigParameters(), END, progress=False, control=control,
+                      transport=transport)
     assert not result.controller.diverged
     return result.rows
 
@@ -48,34 +64,37 @@ def attenuation_db(baseline: np.ndarray, controlled: np.ndarray, column: int) ->
                          / order_amplitudes(controlled, column, END))
 
 
-def test_controller_b_removes_drive_shaft_loa_vibration(baseline: np.ndarray) -> None:
-    rows = run("B")
+def test_controller_b_removes_drive_shaft_loa_vibration(baseline: np.ndarray,
+                                                        transport: Transport) -> None:
+    rows = run("B", transport)
     att = attenuation_db(baseline, rows, ERROR_COLUMNS["gear_bearing_loa"])
-    print(f"B: y_g attenuation at orders 1-3, 1.5 s after enabling: {np.round(att, 1)} dB")
+    print(f"B ({transport.transport}): y_g attenuation at orders 1-3, 1.5 s after enabling: "
+          f"{np.round(att, 1)} dB")
     assert np.all(att >= 20.0)
 
 
 @pytest.mark.parametrize("controller", ["A", "C"])
-def test_controllers_a_and_c_reduce_their_own_error(baseline: np.ndarray,
-                                                    controller: str) -> None:
+def test_controllers_a_and_c_reduce_their_own_error(baseline: np.ndarray, controller: str,
+                                                    transport: Transport) -> None:
     column = ERROR_COLUMNS[CONTROLLERS[controller]]
-    att = attenuation_db(baseline, run(controller), column)
-    print(f"{controller}: own error attenuation at orders 1-3: {np.round(att, 1)} dB")
+    att = attenuation_db(baseline, run(controller, transport), column)
+    print(f"{controller} ({transport.transport}): own error attenuation at orders 1-3: "
+          f"{np.round(att, 1)} dB")
     assert np.all(att >= 20.0)
 
 
-def test_controlled_bag_holds_the_weights(tmp_path: Path) -> None:
-    signal = CONTROLLERS["B"]
-    control = Control(FxlmsConfig(error_signal=signal),
-                      load_secondary_path(secondary_path_file(signal)), start_time=0.05)
+def test_controlled_bag_holds_the_weights(tmp_path: Path, transport: Transport) -> None:
+    control = control_of(CONTROLLERS["B"], transport, start=0.05)
     bag = tmp_path / "bag"
-    result = simulate(RigParameters(), 0.2, out=bag, progress=False, control=control)
+    result = simulate(RigParameters(), 0.2, out=bag, progress=False, control=control,
+                      transport=transport)
     data = read_rig_bag(bag)
     weights = data["/fxlms/weights"]
     assert weights["fields"] == ("w_cos_1", "w_sin_1", "w_cos_2", "w_sin_2", "w_cos_3",
                                  "w_sin_3")
     assert len(weights["time_ns"]) == 200  # every 10th of 2000 ticks
-    np.testing.assert_array_equal(weights["data"], result.weights[9::10])
+    np.testing.assert_array_equal(weights["time_ns"], np.arange(10, 2001, 10) * 100_000)
+    np.testing.assert_array_equal(weights["data"], result.weights)
     ripple = data["/drive/torque_ripple"]["wrench.torque.z"]
     np.testing.assert_array_equal(ripple, result.torque_ripple)
     assert np.all(ripple[:499] == 0.0) and np.any(ripple[600:] != 0.0)
@@ -83,13 +102,13 @@ def test_controlled_bag_holds_the_weights(tmp_path: Path) -> None:
                                result.steady_torque + result.torque_ripple)
 
 
-def test_controller_a_with_the_gear_velocity_error(baseline: np.ndarray) -> None:
+def test_controller_a_with_the_gear_velocity_error(baseline: np.ndarray,
+                                                   transport: Transport) -> None:
     # The paper's text gives A the gear's angular velocity: DC removed, step within the
     # bound that the velocity's large low-frequency gain imposes (32 1/s).
     signal = "gear_angular_velocity"
-    control = Control(FxlmsConfig(error_signal=signal),
-                      load_secondary_path(secondary_path_file(signal)), start_time=START)
-    result = simulate(RigParameters(), END, progress=False, control=control)
+    result = simulate(RigParameters(), END, progress=False,
+                      control=control_of(signal, transport), transport=transport)
     assert not result.controller.diverged
     att = attenuation_db(baseline, result.rows, ERROR_COLUMNS[signal])
     print(f"A (velocity): own error attenuation at orders 1-3: {np.round(att, 1)} dB")

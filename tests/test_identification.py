@@ -1,4 +1,8 @@
-"""Secondary-path identification: shipped tables stay current; H1 agrees with a sine dwell."""
+"""Secondary-path identification: shipped tables stay current; H1 agrees with a sine dwell.
+
+Both command paths: the harmonic one (blocks transport: the motor synthesises the
+ripple) and the held-sample one (samples transport).
+"""
 
 from __future__ import annotations
 
@@ -7,42 +11,70 @@ import pytest
 
 from gear_whine_ros.control.fxlms import CONTROLLERS, ERROR_SIGNALS
 from gear_whine_ros.control.secondary_path import load_secondary_path
-from gear_whine_ros.identification import identify, operating_point_of, sine_dwell
+from gear_whine_ros.identification import (
+    command_path_of,
+    identify,
+    operating_point_of,
+    sine_dwell,
+)
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file
+from gear_whine_ros.transport import Transport
+
+
+@pytest.fixture(scope="module", params=["blocks", "samples"])
+def transport(request: pytest.FixtureRequest) -> Transport:
+    return Transport(request.param)
 
 
 @pytest.fixture(scope="module")
-def identified() -> dict:
-    return identify(RigParameters())
+def identified(transport: Transport) -> dict:
+    return identify(RigParameters(), transport=transport)
 
 
 @pytest.mark.parametrize("signal", ERROR_SIGNALS)
-def test_shipped_table_is_reproduced(identified: dict, signal: str) -> None:
-    shipped = load_secondary_path(secondary_path_file(signal))
+def test_shipped_table_is_reproduced(identified: dict, signal: str,
+                                     transport: Transport) -> None:
+    file = secondary_path_file(signal, transport.blocks)
+    shipped = load_secondary_path(file)
     fresh = identified[signal]
     assert shipped.error_signal == signal
     np.testing.assert_allclose(shipped.frequency, fresh.frequency)
     np.testing.assert_allclose(shipped.gain, fresh.gain, rtol=1e-6, atol=1e-9 * np.abs(
         fresh.gain).max())
-    point = operating_point_of(str(secondary_path_file(signal)))
+    point = operating_point_of(str(file))
     assert point["mesh_frequency"] == 200.0
     assert point["load_torque"] == 20.0
+    assert command_path_of(str(file)) is transport.blocks
 
 
 @pytest.mark.parametrize("controller", sorted(CONTROLLERS))
-def test_h1_agrees_with_a_sine_dwell_at_the_mesh_orders(identified: dict,
-                                                        controller: str) -> None:
+def test_h1_agrees_with_a_sine_dwell_at_the_mesh_orders(identified: dict, controller: str,
+                                                        transport: Transport) -> None:
     signal = CONTROLLERS[controller]
     path = identified[signal]
     for order in (1, 2, 3):
         h1 = path(200.0 * order)
-        dwell = sine_dwell(RigParameters(), signal, order)
+        dwell = sine_dwell(RigParameters(), signal, order, transport=transport)
         magnitude_db = 20 * np.log10(abs(h1) / abs(dwell))
         phase_deg = np.degrees(np.angle(h1 / dwell))
-        print(f"{controller} ({signal}) order {order}: |S| {abs(h1):.4g}; H1 vs dwell "
-              f"{magnitude_db:+.3f} dB {phase_deg:+.2f} deg")
+        print(f"{controller} ({signal}, {transport.transport}) order {order}: |S| "
+              f"{abs(h1):.4g}; H1 vs dwell {magnitude_db:+.3f} dB {phase_deg:+.2f} deg")
         assert abs(magnitude_db) < 1.0
         assert abs(phase_deg) < 10.0
         i = int(np.argmin(abs(path.frequency - 200.0 * order)))
         assert path.coherence[i] > 0.99
+
+
+def test_the_two_command_paths_differ_by_the_hold() -> None:
+    """The held sample is a zero-order hold over a period, the synthesised ripple one over
+    a physics step h: (T - h) / 2 later, a lag of about 180 f (T - h) degrees (3.2 deg per
+    200 Hz here; measured 2.75, the speed loops' rates differ as well)."""
+    signal = CONTROLLERS["B"]
+    harmonic, held = (load_secondary_path(secondary_path_file(signal, blocks))
+                      for blocks in (True, False))
+    for order in (1, 2, 3):
+        f = 200.0 * order
+        lag = np.degrees(np.angle(harmonic(f) / held(f)))
+        print(f"order {order}: held-sample path lags the harmonic one by {lag:.2f} deg")
+        assert 0.6 * 180 * f * 1e-4 < lag < 180 * f * 1e-4

@@ -19,8 +19,10 @@ def study(tmp_path_factory: pytest.TempPathFactory):
 
 def test_study_writes_bags_tables_and_figures(study) -> None:
     s, out = study
-    assert sorted(p.name for p in (out / "bags").iterdir()) == sorted(RUNS)
-    assert len(list((out / "secondary_paths").glob("*.csv"))) == 3
+    assert sorted(p.name for p in (out / "bags").iterdir()) == sorted((*RUNS, "blocks"))
+    assert sorted(p.name for p in (out / "bags" / "blocks").iterdir()) == sorted(RUNS)
+    assert len(list((out / "secondary_paths").glob("secondary_path_harmonic_*.csv"))) == 3
+    assert len(list((out / "secondary_paths").glob("*.csv"))) == 6
     for run in ("A", "B", "C"):
         assert (out / "figures" / run / "psd.png").stat().st_size > 10_000
     assert all(abs(db) < 1.0 and abs(deg) < 10.0 for _, _, db, deg in s.dwell_check)
@@ -47,3 +49,18 @@ def test_reproduce_refuses_a_used_directory(tmp_path: Path, capsys) -> None:
         run_study(tmp_path, log=lambda *_: None)
     assert cli_main(["reproduce", "--out", str(tmp_path)]) == 2
     assert "not empty" in capsys.readouterr().err
+
+
+def test_report_compares_the_transports(study) -> None:
+    s, _ = study
+    text = report(s)
+    assert "## Samples against blocks transport" in text
+    assert "{" not in text  # every placeholder filled
+    c = s.transports
+    for run in ("A", "B", "C"):
+        for transport in ("samples", "blocks"):
+            # Both transports remove the own error's orders and converge near the
+            # design's 2 / kappa ln 10 = 0.23 s.
+            assert min(c.attenuation[run, transport]) > 60, (run, transport)
+            assert 0.15 < c.convergence[run, transport] < 0.35, (run, transport)
+        assert f"| {run} | `" in text

@@ -1,7 +1,9 @@
 """Controller what-if: the FxLMS open loop over a bag against the closed-loop run.
 
 Short runs: the controller switches on at 0.2 s, the steady window is 1.2-1.7 s (by
-analysis.steady_window's rules), so both bags take about a second to make.
+analysis.steady_window's rules), so both bags take about a second to make. The
+prediction is checked in both transports (blocks: the coefficients take effect at the
+block's end; samples: a ripple sample per tick), each against its own closed loop.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file
 from gear_whine_ros.simulate import Control, simulate
 from gear_whine_ros.topics import ENCODER, JOINT_NAMES
+from gear_whine_ros.transport import Transport
 from gear_whine_ros.whatif_report import format_table
 
 SIGNAL = "gear_bearing_loa"  # controller B's error signal, y_g'' (y_g_ddot)
@@ -30,18 +33,26 @@ CONTROL_START = 0.2  # [s]
 DURATION = 1.7  # [s]
 
 
-@pytest.fixture(scope="module")
-def path():
-    return load_secondary_path(secondary_path_file(SIGNAL))
+@pytest.fixture(scope="module", params=["blocks", "samples"])
+def transport(request: pytest.FixtureRequest) -> Transport:
+    return Transport(request.param)
 
 
 @pytest.fixture(scope="module")
-def bags(tmp_path_factory: pytest.TempPathFactory, path) -> tuple[Path, Path]:
+def path(transport: Transport):
+    return load_secondary_path(secondary_path_file(SIGNAL, transport.blocks))
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory: pytest.TempPathFactory, path, transport: Transport
+         ) -> tuple[Path, Path]:
     """A baseline bag and a closed-loop controller-B bag of the same rig."""
     root = tmp_path_factory.mktemp("whatif")
-    simulate(RigParameters(), DURATION, out=root / "baseline", progress=False)
+    simulate(RigParameters(), DURATION, out=root / "baseline", progress=False,
+             transport=transport)
     control = Control(FxlmsConfig(error_signal=SIGNAL), path, start_time=CONTROL_START)
-    simulate(RigParameters(), DURATION, out=root / "b", progress=False, control=control)
+    simulate(RigParameters(), DURATION, out=root / "b", progress=False, control=control,
+             transport=transport)
     return root / "baseline", root / "b"
 
 
@@ -73,14 +84,16 @@ def predicted_db(w: whatif.WhatIf) -> np.ndarray:
     return np.array([o.attenuation_db for o in w.orders])
 
 
-def test_whatif_on_the_baseline_predicts_the_closed_loop_b(recs, loaded, path) -> None:
+def test_whatif_on_the_baseline_predicts_the_closed_loop_b(recs, loaded, path,
+                                                          transport) -> None:
     rec, b = recs
-    w = whatif.what_if(rec, FxlmsConfig(error_signal=SIGNAL), path, CONTROL_START)
+    w = whatif.what_if(rec, FxlmsConfig(error_signal=SIGNAL), path, CONTROL_START,
+                       transport=transport)
     assert w.window == pytest.approx((1.2, 1.7))
     assert analysis.steady_window(loaded[1]) == pytest.approx(w.window)
     predicted, closed = predicted_db(w), closed_loop_db(loaded, w.window)
-    print(f"\nsteady window: what-if {np.round(predicted, 1)} dB, closed loop "
-          f"{np.round(closed, 1)} dB")
+    print(f"\n{transport.transport}, steady window: what-if {np.round(predicted, 1)} dB, "
+          f"closed loop {np.round(closed, 1)} dB")
     # Order 1 within 3 dB. Orders 2-3 sit at the FxLMS's own floor in both (80-95 dB,
     # set by the table being read at the wobbling speed, test below); the rig's
     # ripple adds to that wobble, so the closed loop's floor is higher by up to 6 dB.
@@ -90,7 +103,7 @@ def test_whatif_on_the_baseline_predicts_the_closed_loop_b(recs, loaded, path) -
     assert w.diverged_at is None and w.at_limit == 0.0
     # While converging (20-25 dB) the prediction holds within 3 dB at every order.
     early = whatif.what_if(rec, FxlmsConfig(error_signal=SIGNAL), path, CONTROL_START,
-                           start=0.4, end=0.5)
+                           start=0.4, end=0.5, transport=transport)
     np.testing.assert_allclose(predicted_db(early), closed_loop_db(loaded, (0.4, 0.5)),
                                atol=3.0)
     # Convergence: the design's time constant 2 / kappa = 0.1 s puts -20 dB at
@@ -104,19 +117,24 @@ def test_whatif_on_the_baseline_predicts_the_closed_loop_b(recs, loaded, path) -
         assert o.convergence_time == pytest.approx(closed_time, abs=0.021)
 
 
-def test_the_floor_is_the_controllers_table_read_at_the_wobbling_speed(recs, path) -> None:
+def test_the_floor_is_the_controllers_table_read_at_the_wobbling_speed(recs, path,
+                                                                      transport) -> None:
     rec = recs[0]
     floors = [predicted_db(whatif.what_if(rec, FxlmsConfig(speed_filter_hz=hz), path,
-                                          CONTROL_START)) for hz in (5.0, 1.0)]
-    # Lower by 14 dB in a 2.5 s run; here orders 2-3 are still converging towards it.
-    assert np.all(floors[1] > floors[0] + 6.0), floors
+                                          CONTROL_START, transport=transport))
+              for hz in (5.0, 1.0)]
+    # Lower by 14 dB in a 2.5 s run; here orders 2-3 are still converging towards it
+    # (with blocks a little slower: order 2 gains 5.9 dB at 1.7 s).
+    assert np.all(floors[1] > floors[0] + 5.0), floors
 
 
-def test_whatif_on_the_controlled_bag_estimates_the_disturbance(recs, path) -> None:
-    base = whatif.what_if(recs[0], FxlmsConfig(), path, CONTROL_START)
+def test_whatif_on_the_controlled_bag_estimates_the_disturbance(recs, path,
+                                                                transport) -> None:
+    base = whatif.what_if(recs[0], FxlmsConfig(), path, CONTROL_START, transport=transport)
     rec = recs[1]
-    assert rec.control_start == pytest.approx(CONTROL_START)
-    w = whatif.what_if(rec, FxlmsConfig(), path)  # switches on where the recorded one did
+    assert rec.control_start == pytest.approx(CONTROL_START, abs=rec.period)
+    # Switches on where the recorded one did.
+    w = whatif.what_if(rec, FxlmsConfig(), path, transport=transport)
     # d from the recorded error minus the table's response to the recorded ripple: the
     # baseline within 0.6 dB (the rest: the rig's response at other orders).
     np.testing.assert_allclose([20 * math.log10(a.disturbance / b.disturbance)
@@ -128,26 +146,35 @@ def test_whatif_on_the_controlled_bag_estimates_the_disturbance(recs, path) -> N
     assert 0.0 < w.unmodelled_ripple < 0.2  # weight jitter beyond the table's orders
 
 
-def test_a_ripple_held_at_its_limit_is_reported_diverged(recs, path) -> None:
+def test_a_ripple_held_at_its_limit_is_reported_diverged(recs, path, transport) -> None:
     # 0.3 N m cannot cancel orders 2-3 (0.37 and 0.44 N m): the output sits at the
     # limit, the controller freezes and fades its ripple out, so nothing is attenuated.
-    w = whatif.what_if(recs[0], FxlmsConfig(output_limit=0.3), path, CONTROL_START)
+    w = whatif.what_if(recs[0], FxlmsConfig(output_limit=0.3), path, CONTROL_START,
+                       transport=transport)
     assert w.diverged_at is not None and CONTROL_START < w.diverged_at < 1.0
     assert w.at_limit > 0.0
     np.testing.assert_allclose(predicted_db(w), 0.0, atol=1e-9)
     assert "DIVERGED at" in format_table(w)
 
 
-def test_observer_steps_like_the_whatif(recs, path) -> None:
-    """The node's per-sample observer and the command's loop are the same computation."""
+def test_observer_steps_like_the_whatif(recs, path, transport) -> None:
+    """The node's observer and the command's loop are the same computation."""
     rec = recs[0]
-    w = whatif.what_if(rec, FxlmsConfig(), path, control_start=float(rec.time[0]))
+    w = whatif.what_if(rec, FxlmsConfig(), path, control_start=float(rec.time[0]),
+                       transport=transport)
     controller = FxlmsController(FxlmsConfig(), path, rec.period, 70, 200.0)
     controller.enabled = True
     observer = Observer(controller)
-    ripple = [observer.update(rec.theta_gear[k], rec.gear_speed[k], rec.error[k])[0]
-              for k in range(2000)]
+    ticks = np.round(rec.time / rec.period).astype(int)
+    if transport.blocks:
+        ripple = [observer.update_in_block(rec.theta_gear[k], rec.gear_speed[k],
+                                           rec.error[k], ticks[k] % transport.block_size == 0)
+                  [0] for k in range(2000)]
+    else:
+        ripple = [observer.update(rec.theta_gear[k], rec.gear_speed[k], rec.error[k])[0]
+                  for k in range(2000)]
     np.testing.assert_array_equal(ripple, w.ripple[:2000])
+    assert np.any(w.ripple[:2000] != 0.0)
 
 
 def test_cli_prints_the_table_and_writes_the_figure(bags, tmp_path, capsys) -> None:

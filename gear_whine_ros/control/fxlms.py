@@ -49,6 +49,7 @@ import numpy as np
 from gear_whine_ros.control.secondary_path import SecondaryPath
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.jit import kernel_jit
+from gear_whine_ros.physics.motor import HarmonicRipple
 
 # Error signals, by the sampled quantity they use.
 ERROR_SIGNALS = (
@@ -75,6 +76,7 @@ N_COEF = 10
 S_ENABLED, S_FROZEN, S_RAMP, S_LAST, S_NAN, S_MEAN, S_MEAN_SET, S_DIVERGED, S_SPEED = range(9)
 S_SATURATION, S_BAD_RUN, S_HOLD_RAMP = 9, 10, 11
 N_STATUS = 12
+GEAR_JOINT = 1  # the reference's angle: the gear's encoder (JOINT_NAMES index)
 SATURATION_WINDOW = 0.05  # [s] running average of "at the limit"
 SATURATION_SHARE = 0.2  # above this share of the time at the limit: diverged
 BAD_SAMPLES = 50  # consecutive bad samples (one mesh period at 10 kHz) before fading
@@ -221,6 +223,31 @@ def fxlms_update(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.n
     return y
 
 
+@kernel_jit
+def fxlms_block(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.ndarray,
+                tim: np.ndarray, w: np.ndarray, s: np.ndarray, theta_g: np.ndarray,
+                speed_g: np.ndarray, error: np.ndarray, first_tick: int,
+                enable_at: int) -> None:
+    """fxlms_update for every sample of a block; first_tick: the index of its first sample
+    (from 1, as its stamp k T), the controller switching on at tick enable_at."""
+    for k in range(theta_g.shape[0]):
+        if first_tick + k >= enable_at:
+            s[S_ENABLED] = 1.0
+        fxlms_update(c, harmonics, tf, tre, tim, w, s, theta_g[k], speed_g[k], error[k])
+
+
+@kernel_jit
+def output_gain(s: np.ndarray) -> float:
+    """The scale of the weights' ripple that fxlms_update would output now: 0 while off,
+    the freeze's ramp after a divergence, the hold's fade after a run of bad samples."""
+    if s[S_ENABLED] < 0.5:
+        return 0.0
+    gain = s[S_HOLD_RAMP]
+    if s[S_FROZEN] > 0.5:
+        gain *= s[S_RAMP]
+    return gain
+
+
 class FxlmsController:
     """The FxLMS controller for one error signal; call :meth:`update` once per sample."""
 
@@ -296,3 +323,19 @@ class FxlmsController:
         return fxlms_update(self.coefficients, self.harmonics, self.table_f, self.table_re,
                             self.table_im, self.weights, self.status, float(theta_g),
                             float(speed_g), float(error))
+
+    def update_block(self, theta_g: np.ndarray, speed_g: np.ndarray, error: np.ndarray,
+                     first_tick: int, enable_at: int) -> None:
+        """update() for each sample of a block (ticks from first_tick, on at enable_at)."""
+        fxlms_block(self.coefficients, self.harmonics, self.table_f, self.table_re,
+                    self.table_im, self.weights, self.status,
+                    *(np.ascontiguousarray(x, dtype=np.float64) for x in (theta_g, speed_g,
+                                                                          error)),
+                    first_tick, enable_at)
+
+    def harmonic_ripple(self, time: float) -> HarmonicRipple:
+        """The weights as the motor's harmonic command, in force from `time` [s]: the
+        ripple of update()'s output, phase z_g theta_g of the gear (JOINT_NAMES[1])."""
+        return HarmonicRipple(time, self.harmonics.copy(), self.weights.copy(), GEAR_JOINT,
+                              float(self.coefficients[C_TEETH]), output_gain(self.status),
+                              self.config.output_limit)

@@ -12,6 +12,12 @@ weights before this sample's update: those of the ripple applied over the last p
 (S holds the one-tick command delay). The controller then adapts on the predicted
 error e(n) = d(n) + r(n) with its own compiled update: no copy of the algorithm.
 Used by `gear-whine whatif` (whatif.py) and by fxlms_node's observer mode.
+
+In block transport the motor synthesises the ripple from the coefficients the
+controller sent at the end of the previous block (transport.py), so r comes from those
+(the weights at that block's end and its output gain) through the harmonic-command
+path's table (no command slot), and the update adapts on every sample as the
+controller does: `observe_block`.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from gear_whine_ros.control.fxlms import (
     FxlmsController,
     _interp,
     fxlms_update,
+    output_gain,
 )
 from gear_whine_ros.jit import kernel_jit
 
@@ -62,14 +69,52 @@ def observe(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.ndarra
     return y, e
 
 
+@kernel_jit
+def observe_block(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.ndarray,
+                  tim: np.ndarray, w: np.ndarray, s: np.ndarray, applied: np.ndarray,
+                  theta_g: float, speed_g: float, disturbance: float,
+                  block_end: bool) -> tuple[float, float]:
+    """One open-loop sample in block transport; (ripple the motor applies, e).
+
+    applied = (w_c,1, w_s,1, ..., gain): the coefficients in force, replaced by the
+    controller's at the end of a block (block_end), as the motor receives them.
+    """
+    n = w.shape[0]
+    gain = applied[n]
+    speed = s[S_SPEED] if s[S_SPEED] != 0.0 else speed_g
+    f_mesh = c[C_TEETH] * speed / (2.0 * math.pi)
+    phase = c[C_TEETH] * theta_g
+    r = gain * ripple_response(harmonics, tf, tre, tim, applied[:n], phase, f_mesh)
+    y = 0.0
+    for i in range(harmonics.shape[0]):
+        h = harmonics[i]
+        y += applied[2 * i] * math.cos(h * phase) + applied[2 * i + 1] * math.sin(h * phase)
+    e = disturbance + r
+    fxlms_update(c, harmonics, tf, tre, tim, w, s, theta_g, speed_g, e)
+    if block_end:
+        for i in range(n):
+            applied[i] = w[i]
+        applied[n] = output_gain(s)
+    return gain * y, e
+
+
 class Observer:
     """An FxLMS controller run open loop, one recorded sample at a time."""
 
     def __init__(self, controller: FxlmsController) -> None:
         self.controller = controller
+        self.applied = np.zeros(len(controller.weights) + 1)  # block transport: in force
 
     def update(self, theta_g: float, speed_g: float, measured: float) -> tuple[float, float]:
         """(ripple y [N m], predicted error e) from a recorded sample, taken as d."""
         f = self.controller
         return observe(f.coefficients, f.harmonics, f.table_f, f.table_re, f.table_im,
                        f.weights, f.status, float(theta_g), float(speed_g), float(measured))
+
+    def update_in_block(self, theta_g: float, speed_g: float, measured: float,
+                        block_end: bool) -> tuple[float, float]:
+        """update() in block transport: the ripple from the coefficients in force."""
+        f = self.controller
+        return observe_block(f.coefficients, f.harmonics, f.table_f, f.table_re, f.table_im,
+                             f.weights, f.status, self.applied, float(theta_g),
+                             float(speed_g), float(measured), block_end)

@@ -110,6 +110,17 @@ def pid_update(c: np.ndarray, s: np.ndarray, speed: float) -> float:
     return s[S_OUTPUT]
 
 
+@kernel_jit
+def mean_speed(speeds: np.ndarray) -> float:
+    """The speed over a block [rad/s]: the mean of its period-mean speeds, summed in order
+    (one arithmetic for the offline runner and the node: the same samples give the same
+    bits). A non-finite sample makes it non-finite: the PID then holds its output."""
+    total = 0.0
+    for i in range(speeds.shape[0]):
+        total += speeds[i]
+    return total / speeds.shape[0]
+
+
 class PidSpeedController:
     """Discrete PID on the drive speed; call :meth:`update` once per control period."""
 
@@ -163,3 +174,8 @@ class PidSpeedController:
     def update(self, speed: float) -> float:
         """New steady torque T_s [N m] from the measured drive speed [rad/s]."""
         return pid_update(self.coefficients, self.state, float(speed))
+
+    def update_block(self, speeds: np.ndarray) -> float:
+        """New T_s [N m] from a block's drive speeds (period = the block's length)."""
+        return pid_update(self.coefficients, self.state,
+                          mean_speed(np.ascontiguousarray(speeds, dtype=np.float64)))

@@ -351,30 +351,18 @@ def rebase(y: np.ndarray, daq: np.ndarray, p: np.ndarray) -> None:
         daq[DAQ_VALUE + 3] -= shift * g
 
 
-@kernel_jit
-def sample_period(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_d: float,
-                  m_l: float, p: np.ndarray, kx: np.ndarray, kc: np.ndarray, kz: np.ndarray,
-                  work: np.ndarray, out: np.ndarray) -> int:
-    """Advance one sensor period and write the sampled sensors and diagnostics into out.
-
-    Anti-aliasing as a DAQ would do it, exactly rather than by sampling the fine steps:
-
-    * velocities are period means, Delta theta / T (a boxcar of width T: the usual
-      encoder velocity), centred T/2 before the sample instant;
-    * accelerations are second differences of displacement over two periods,
-      (Delta_k - Delta_(k-1)) / T^2, i.e. the true acceleration filtered by a
-      triangular window of width 2T: a sinc^2(f T) filter with zeros at every
-      multiple of the sample rate, -48 dB to -68 dB at the mesh harmonics 47-49 that
-      would fold onto orders 3-1 at 10 kHz, with a pure delay of T;
-    * angles and the mesh diagnostics are instantaneous values at the sample instant;
-      F_N and delta are given a second time through the same triangular window as the
-      accelerations (exact, from their integrals), for alias-free order analysis.
-    """
+@kernel_inline
+def _start_period(y: np.ndarray, daq: np.ndarray, p: np.ndarray) -> None:
+    """Begin a sensor period: whole mesh periods into the count, period integrals to zero."""
     rebase(y, daq, p)
     for i in range(16, N_STATE):
         y[i] = 0.0
-    taken = advance(y, steps, h, m_d, m_l, p, kx, kc, kz, work)
-    period = steps * h
+
+
+@kernel_inline
+def _sample(y: np.ndarray, daq: np.ndarray, period: float, p: np.ndarray, kx: np.ndarray,
+            kc: np.ndarray, kz: np.ndarray, work: np.ndarray, out: np.ndarray) -> None:
+    """End a sensor period: the sampled sensors and diagnostics into out (see sample_period)."""
     inv_t2 = 1.0 / (period * period)
     ch = work[4]
     _channels(y, p, ch)
@@ -406,6 +394,129 @@ def sample_period(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_d: flo
         out[O_MESH + N_DIAG + 1 + j] = (a + period * b_prev - a_prev) * inv_t2
         daq[DAQ_INTEGRALS + 2 * j] = a
         daq[DAQ_INTEGRALS + 2 * j + 1] = b
+
+
+@kernel_jit
+def sample_period(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_d: float,
+                  m_l: float, p: np.ndarray, kx: np.ndarray, kc: np.ndarray, kz: np.ndarray,
+                  work: np.ndarray, out: np.ndarray) -> int:
+    """Advance one sensor period and write the sampled sensors and diagnostics into out.
+
+    Anti-aliasing as a DAQ would do it, exactly rather than by sampling the fine steps:
+
+    * velocities are period means, Delta theta / T (a boxcar of width T: the usual
+      encoder velocity), centred T/2 before the sample instant;
+    * accelerations are second differences of displacement over two periods,
+      (Delta_k - Delta_(k-1)) / T^2, i.e. the true acceleration filtered by a
+      triangular window of width 2T: a sinc^2(f T) filter with zeros at every
+      multiple of the sample rate, -48 dB to -68 dB at the mesh harmonics 47-49 that
+      would fold onto orders 3-1 at 10 kHz, with a pure delay of T;
+    * angles and the mesh diagnostics are instantaneous values at the sample instant;
+      F_N and delta are given a second time through the same triangular window as the
+      accelerations (exact, from their integrals), for alias-free order analysis.
+    """
+    _start_period(y, daq, p)
+    taken = advance(y, steps, h, m_d, m_l, p, kx, kc, kz, work)
+    _sample(y, daq, steps * h, p, kx, kc, kz, work, out)
+    return taken
+
+
+# How the motor forms its torque ripple within a block (run_block's `mode`).
+RIPPLE_NONE, RIPPLE_HARMONIC, RIPPLE_HELD = 0, 1, 2
+
+
+@kernel_inline
+def joint_angle(y: np.ndarray, daq: np.ndarray, p: np.ndarray, joint: int) -> float:
+    """Absolute angle [rad] of joint 0 drive, 1 gear, 2 pinion, 3 load at state y.
+
+    The same arithmetic as the sampled encoder angles (`_sample`), so at a sample
+    instant it equals what the encoder reports.
+    """
+    offset = daq[DAQ_PERIODS] * p[MESH_ANGLE]
+    theta_g = y[0]
+    if joint == 0:
+        return theta_g + y[1] + offset
+    if joint == 1:
+        return theta_g + offset
+    g = p[R_BG] / p[R_BP]
+    theta_p = (p[R_BG] * theta_g - y[2]) / p[R_BP] + offset * g
+    return theta_p if joint == 2 else theta_p + y[3]
+
+
+@kernel_inline
+def harmonic_sum(orders: np.ndarray, w: np.ndarray, phase: float) -> float:
+    """sum_h w_c,h cos(h phase) + w_s,h sin(h phase), w = (w_c,1, w_s,1, w_c,2, ...)."""
+    y = 0.0
+    for i in range(orders.shape[0]):
+        h = orders[i]
+        y += w[2 * i] * math.cos(h * phase) + w[2 * i + 1] * math.sin(h * phase)
+    return y
+
+
+@kernel_inline
+def _harmonic(y: np.ndarray, daq: np.ndarray, p: np.ndarray, orders: np.ndarray,
+              w: np.ndarray, joint: int, teeth: float, gain: float, limit: float) -> float:
+    """The synthesised ripple at state y: clip(gain * harmonic_sum, +-limit)."""
+    u = gain * harmonic_sum(orders, w, teeth * joint_angle(y, daq, p, joint))
+    return min(max(u, -limit), limit)
+
+
+@kernel_jit
+def harmonic_ripple(y: np.ndarray, daq: np.ndarray, p: np.ndarray, orders: np.ndarray,
+                    w: np.ndarray, joint: int, teeth: float, gain: float,
+                    limit: float) -> float:
+    """The ripple run_block synthesises at state y (before the fade)."""
+    return _harmonic(y, daq, p, orders, w, joint, teeth, gain, limit)
+
+
+@kernel_jit
+def run_block(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_l: float,
+              p: np.ndarray, kx: np.ndarray, kc: np.ndarray, kz: np.ndarray, work: np.ndarray,
+              steady: float, fade0: float, fade_step: float, mode: int, orders: np.ndarray,
+              w: np.ndarray, joint: int, teeth: float, gain: float, limit: float,
+              held_at: np.ndarray, held_value: np.ndarray, held_before: float,
+              extra: np.ndarray, rows: np.ndarray, applied: np.ndarray) -> int:
+    """len(rows) sensor periods with the motor forming its torque at every physics step.
+
+    M_d = T_s + u at each of the `steps` RK4 steps of a period, held over the step
+    (the inverter's own update rate), with the ripple u by `mode`:
+
+    * RIPPLE_HARMONIC: u = clip(gain * harmonic_sum(orders, w, teeth theta_joint),
+      +-limit), synthesised from the motor's own angle (joint_angle) at the step;
+    * RIPPLE_HELD: u = the latest held_value whose held_at (physics-step index within
+      this call, increasing) has been reached, held_before until the first;
+    * RIPPLE_NONE: u = 0;
+
+    times the fade fade0 - fade_step * i of period i (clipped to [0, 1]), plus extra[s]
+    at physics step s when extra is not empty (an injected test torque). rows[i] is
+    sampled at the end of period i; applied[i] = (T_s, u, M_d) at its first step, i.e.
+    what was applied from the period's start on.
+    """
+    taken = 0
+    held = held_before
+    next_held = 0
+    for i in range(rows.shape[0]):
+        _start_period(y, daq, p)
+        fade = min(max(fade0 - fade_step * i, 0.0), 1.0)
+        for j in range(steps):
+            s = i * steps + j
+            u = 0.0
+            if mode == RIPPLE_HARMONIC:
+                u = _harmonic(y, daq, p, orders, w, joint, teeth, gain, limit) * fade
+            elif mode == RIPPLE_HELD:
+                while next_held < held_at.shape[0] and held_at[next_held] <= s:
+                    held = held_value[next_held]
+                    next_held += 1
+                u = held * fade
+            if extra.shape[0] > 0:
+                u += extra[s]
+            m_d = steady + u
+            if j == 0:
+                applied[i, 0] = steady
+                applied[i, 1] = u
+                applied[i, 2] = m_d
+            taken += advance(y, 1, h, m_d, m_l, p, kx, kc, kz, work)
+        _sample(y, daq, steps * h, p, kx, kc, kz, work, rows[i])
     return taken
 
 

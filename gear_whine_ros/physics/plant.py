@@ -30,6 +30,7 @@ from gear_whine_ros.physics.mesh_stiffness import (
     mesh_damping_ratio_to_coefficient,
     mesh_stiffness,
 )
+from gear_whine_ros.physics.motor import HarmonicRipple, HeldRipple, MotorCommand
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.topics import MESH_FIELDS
 
@@ -40,6 +41,10 @@ ANGULAR_ACCELERATION = slice(kn.O_ALPHA, kn.O_ALPHA + 4)
 BEARING_ACCELERATION = slice(kn.O_ACC, kn.O_ACC + 4)  # x_g, y_g, x_p, y_p
 MESH = slice(kn.O_MESH, kn.N_OUT)
 assert MESH.stop - MESH.start == len(MESH_FIELDS)
+
+_NONE = np.zeros(0)
+_NO_ORDERS = np.zeros(0, dtype=np.int64)
+_NO_STEPS = np.zeros(0, dtype=np.int64)
 
 # Range of the friction fit this project treats as valid at the operating point.
 HERTZ_PRESSURE_RANGE = (0.1e9, 3.0e9)  # [Pa]
@@ -101,6 +106,9 @@ class Plant:
         self.state = np.zeros(kn.N_STATE)
         self.daq = np.zeros(kn.N_DAQ)
         self.row = np.zeros(kn.N_OUT)
+        self._block_rows = np.zeros((0, kn.N_OUT))
+        self._block_applied = np.zeros((0, 3))
+        self._held = 0.0  # [N m] the held ripple sample in force (HeldRipple)
         self.ticks = 0
         self.substeps_taken = 0
         self._check_friction_range()
@@ -138,6 +146,7 @@ class Plant:
             self.daq[kn.DAQ_INTEGRALS + 2 * j] = value * t * t / 2.0
             self.daq[kn.DAQ_INTEGRALS + 2 * j + 1] = value * t
         self.ticks = 0
+        self._held = 0.0
 
     def set_steady_state(self, y: np.ndarray) -> None:
         """Static equilibrium under M_L at the target speed (friction and damping aside)."""
@@ -172,6 +181,69 @@ class Plant:
         if not math.isfinite(row[kn.O_MESH + kn.D_FN]):  # a NaN anywhere reaches F_N at once
             self.check_finite()
         return row
+
+    def step_block(self, n: int, command: MotorCommand, extra: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Advance n sensor periods with the motor forming M_d at every physics step.
+
+        Returns views of the sampled rows (n, N_OUT) and of what was applied from each
+        period's start (n, 3: T_s, ripple, M_d), valid until the next call. `extra`
+        [N m]: a torque added at every physics step (n * substeps values).
+        """
+        if n < 1:
+            raise ValueError(f"a block needs at least one period, got {n}")
+        if len(self._block_rows) < n:
+            self._block_rows = np.zeros((n, kn.N_OUT))
+            self._block_applied = np.zeros((n, 3))
+        rows, applied = self._block_rows[:n], self._block_applied[:n]
+        extra = _NONE if extra is None else np.ascontiguousarray(extra, dtype=np.float64)
+        if len(extra) not in (0, n * self.steps) or not np.all(np.isfinite(extra)):
+            raise ValueError(f"extra torque: need {n * self.steps} finite values")
+        mode, orders, w, joint, teeth, gain, limit, at, held, before = self._ripple(
+            command.ripple)
+        self.substeps_taken += kn.run_block(
+            self.state, self.daq, self.steps, self.h, self.params.load_torque, self.p,
+            self.kx, self.kc, self.kz, self.work, command.steady, command.fade0,
+            command.fade_step, mode, orders, w, joint, teeth, gain, limit, at, held, before,
+            extra, rows, applied)
+        if isinstance(command.ripple, HeldRipple):
+            taken = np.flatnonzero(at < n * self.steps)
+            if len(taken):
+                self._held = float(held[taken[-1]])
+        self.ticks += n
+        self.check_finite()
+        return rows, applied
+
+    def applied_now(self, command: MotorCommand) -> tuple[float, float, float]:
+        """(T_s, ripple, M_d) the command applies from now on (the first physics step)."""
+        u = 0.0
+        ripple = command.ripple
+        if isinstance(ripple, HarmonicRipple):
+            u = kn.harmonic_ripple(self.state, self.daq, self.p, ripple.orders, ripple.weights,
+                                   ripple.joint, ripple.teeth, ripple.gain, ripple.limit)
+        elif isinstance(ripple, HeldRipple):
+            started = np.flatnonzero(self._held_steps(ripple) <= 0)
+            u = float(ripple.torque[started[-1]]) if len(started) else self._held
+        u *= min(max(command.fade0, 0.0), 1.0)
+        return command.steady, u, command.steady + u
+
+    def _ripple(self, ripple: HarmonicRipple | HeldRipple | None) -> tuple:
+        """run_block's ripple arguments for a command."""
+        if isinstance(ripple, HarmonicRipple):
+            return (kn.RIPPLE_HARMONIC, np.ascontiguousarray(ripple.orders, dtype=np.int64),
+                    np.ascontiguousarray(ripple.weights, dtype=np.float64), ripple.joint,
+                    ripple.teeth, ripple.gain, ripple.limit, _NO_STEPS, _NONE, 0.0)
+        if isinstance(ripple, HeldRipple):
+            return (kn.RIPPLE_HELD, _NO_ORDERS, _NONE, 0, 0.0, 0.0, 0.0,
+                    np.maximum(self._held_steps(ripple), 0),
+                    np.ascontiguousarray(ripple.torque, dtype=np.float64), self._held)
+        return kn.RIPPLE_NONE, _NO_ORDERS, _NONE, 0, 0.0, 0.0, 0.0, _NO_STEPS, _NONE, 0.0
+
+    def _held_steps(self, ripple: HeldRipple) -> np.ndarray:
+        """Physics steps from now to each sample: a drive takes a sample up at the first
+        step at or after its time (a millionth of a step of rounding allowed)."""
+        steps = np.ceil((np.asarray(ripple.time, dtype=float) - self.time) / self.h - 1e-6)
+        return steps.astype(np.int64)
 
     def step(self, drive_torque: float) -> Sample:
         """Advance one sensor period under M_d [N m] and return the sampled sensors."""

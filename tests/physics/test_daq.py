@@ -10,6 +10,7 @@ from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import MESH
 from gear_whine_ros.simulate import simulate
 from gear_whine_ros.topics import MESH_FIELDS
+from gear_whine_ros.transport import Transport
 
 MESH_HZ = 200.0
 CHANNELS = {
@@ -33,8 +34,9 @@ def _orders(x: np.ndarray, rate: float, periods: int = 100) -> np.ndarray:
 def runs() -> dict[float, np.ndarray]:
     rows = {}
     for rate, dt in ((10_000.0, 1e-5), (100_000.0, 1e-6)):
+        # A speed loop every sample at both rates: only the acquisition differs.
         rows[rate] = simulate(RigParameters(sensor_rate=rate, time_step=dt), 0.8,
-                              progress=False).rows
+                              progress=False, transport=Transport("samples")).rows
     return rows
 
 

@@ -1,0 +1,232 @@
+"""How samples and commands travel between the plant and its controllers (no ROS).
+
+Two transports, chosen by the `transport` and `block_size` parameters that every node
+of the graph and `gear-whine simulate` share (the same options mean the same samples):
+
+* ``blocks`` (the default): the plant samples at `sensor_rate` and sends the samples
+  in blocks of `block_size` (/rig/sensor_block), as a DAQ streams them. The PID
+  answers each block once (a speed loop at sensor_rate / block_size) with the steady
+  torque; the FxLMS answers with harmonic coefficients (/drive/ripple_coefficients),
+  and the motor synthesises its torque ripple from them at every physics step from
+  its own angle, as a traction inverter injecting harmonic torque does at its PWM
+  rate. The commands answering a block hold from its last sample on.
+* ``samples``: every sample is a message on the per-sample topics, the controllers
+  answer each one and the ripple is a torque sample held over the next period: the
+  paper's timing, block size 1 for the control. What the recorder gets still travels
+  in blocks of block_size.
+
+Every block message is a std_msgs/Float64MultiArray laid out as ros2_control's
+command arrays are, with a time column (this module is the one description of it):
+
+    layout.dim[0]: label = the rows' kind ("sample" or "order"), size = rows,
+                   stride = rows * columns
+    layout.dim[1]: label = the column names, comma-separated, size = stride = columns
+    layout.data_offset = 0;  data = the rows one after the other (row-major)
+
+and the first column is `time` [s of simulation time]; a message's stamp [ns] is
+round(time * 1e9), as the plant computes its stamps.
+
+* /rig/sensor_block, rows "sample": `time` = the sample instant, then the sampled
+  sensors and the mesh ground truth (SENSOR_COLUMNS: the kernel's output row).
+* /drive/applied_block, rows "sample": what the motor applied from `time` on (the
+  start of each integrated period): steady torque T_s, ripple u, M_d = T_s + u [N m].
+* /drive/ripple_coefficients, rows "order": from `time` on (the last sample of the
+  block they answer) the motor applies u = clip(gain * sum_h w_cos cos(h phi) +
+  w_sin sin(h phi), +-limit), phi = phase_teeth * angle of joint phase_joint
+  (JOINT_NAMES index; the FxLMS refers to the gear's encoder angle, z_g theta_g).
+  time, phase_joint, phase_teeth, limit and gain are the same in every row.
+* /drive/ripple_samples, rows "sample": a torque ripple [N m] held from `time` on
+  until the next row (what a drive applies from its frames); the first row's time is
+  the last sample of the block the message answers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.physics import kernel as kn
+from gear_whine_ros.physics.parameters import _check, _coerce, _spec
+from gear_whine_ros.topics import JOINT_NAMES, MESH_FIELDS
+
+TRANSPORTS = ("blocks", "samples")
+WEIGHT_DECIMATION = 10  # /fxlms/weights: about one per ten ticks
+
+
+@dataclass(frozen=True)
+class Transport:
+    """How the graph (and the offline runner) moves samples and commands."""
+
+    transport: str = _spec("blocks", "-", "blocks: samples in blocks of block_size, the "
+                           "PID once per block, the ripple synthesised by the motor from "
+                           "harmonic coefficients (real time at 10 kHz); samples: a message "
+                           "per sample and a held ripple sample per period (the paper's "
+                           "timing)", "chosen", choices=TRANSPORTS)
+    block_size: int = _spec(10, "samples", "samples per /rig/sensor_block (blocks: also "
+                            "the control period; samples: only the recording's batch)",
+                            "measured: 10 kHz in real time here (bench/graph.py)",
+                            low=1, high=1000)
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            _check(f, getattr(self, f.name))
+
+    @property
+    def blocks(self) -> bool:
+        return self.transport == "blocks"
+
+    @property
+    def control_block(self) -> int:
+        """Samples per controller answer: block_size with blocks, 1 with samples."""
+        return self.block_size if self.blocks else 1
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any], origin: str = "configuration"
+                     ) -> Transport:
+        names = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - set(names))
+        if unknown:
+            raise ParameterError(f"{origin}: unknown transport option(s) {', '.join(unknown)}")
+        kwargs = {k: _coerce(names[k], v, origin) for k, v in values.items()}
+        try:
+            return cls(**kwargs)
+        except ParameterError as exc:
+            raise ParameterError(f"{origin}: {exc}") from None
+
+
+# ------------------------------------------------------------------- column layouts
+
+def _row_columns() -> tuple[str, ...]:
+    """Names of the kernel's output row, in its order (physics.kernel.sample_period)."""
+    joints = JOINT_NAMES
+    columns = (*(f"position_{j}" for j in joints), *(f"velocity_{j}" for j in joints),
+               *(f"angular_acceleration_{j}" for j in joints),
+               "gear_bearing_accel_x", "gear_bearing_accel_y",
+               "pinion_bearing_accel_x", "pinion_bearing_accel_y", *MESH_FIELDS)
+    assert len(columns) == kn.N_OUT
+    return columns
+
+
+ROW_COLUMNS = _row_columns()
+SENSOR_COLUMNS = ("time", *ROW_COLUMNS)
+APPLIED_COLUMNS = ("time", "steady_torque", "torque_ripple", "drive_torque")
+COEFFICIENT_COLUMNS = ("time", "phase_joint", "phase_teeth", "limit", "gain", "order",
+                       "w_cos", "w_sin")
+RIPPLE_SAMPLE_COLUMNS = ("time", "torque_ripple")
+SAMPLE_ROWS, ORDER_ROWS = "sample", "order"
+# Units of the columns (README), the kernel row's from its layout.
+COLUMN_UNITS = {"time": "s", "steady_torque": "N m", "torque_ripple": "N m",
+                "drive_torque": "N m", "phase_joint": "index", "phase_teeth": "1",
+                "limit": "N m", "gain": "1", "order": "1", "w_cos": "N m", "w_sin": "N m"}
+
+MAX_ORDER = 50  # the FxLMS's own limit on a harmonic (control.fxlms)
+MAX_TEETH = 400  # the rig's limit on a tooth count (physics.parameters)
+
+
+def stamp_ns(time_s: float) -> int:
+    """The stamp [ns] of a block time [s] (the plant's round(k T 1e9))."""
+    return round(time_s * 1e9)
+
+
+def weights_due(first_tick: int, last_tick: int, every: int = WEIGHT_DECIMATION) -> bool:
+    """True when ticks first..last (from 1) hold a multiple of `every`: the block after
+    which /fxlms/weights is recorded (one per `every` ticks, at block ends)."""
+    return last_tick // every > (first_tick - 1) // every
+
+
+@dataclass(frozen=True)
+class HarmonicCommand:
+    """Harmonic coefficients of the torque ripple (see the module docstring)."""
+
+    time: float  # [s] they hold from (the last sample of the block they answer)
+    orders: np.ndarray  # int64, the mesh orders h
+    weights: np.ndarray  # (w_cos,1, w_sin,1, w_cos,2, ...) [N m]
+    joint: int = 1  # JOINT_NAMES index of the phase reference: the gear
+    teeth: float = 1.0  # phi = teeth * angle of the joint
+    gain: float = 1.0  # scale of the whole ripple in [0, 1] (the controller's fades)
+    limit: float = math.inf  # [N m] |u| at most
+
+    @property
+    def stamp(self) -> int:
+        return stamp_ns(self.time)
+
+    def rows(self) -> np.ndarray:
+        """The message's data as rows (COEFFICIENT_COLUMNS)."""
+        n = len(self.orders)
+        out = np.empty((n, len(COEFFICIENT_COLUMNS)))
+        out[:, 0] = self.time
+        out[:, 1] = self.joint
+        out[:, 2] = self.teeth
+        out[:, 3] = self.limit
+        out[:, 4] = self.gain
+        out[:, 5] = self.orders
+        out[:, 6] = self.weights[0::2]
+        out[:, 7] = self.weights[1::2]
+        return out
+
+    @classmethod
+    def from_rows(cls, rows: np.ndarray) -> HarmonicCommand:
+        """Read and check a message's rows; ValueError says what is wrong."""
+        rows = np.asarray(rows, dtype=float)
+        if rows.ndim != 2 or rows.shape[1] != len(COEFFICIENT_COLUMNS) or len(rows) == 0:
+            raise ValueError(f"need (orders, {len(COEFFICIENT_COLUMNS)}) rows, got "
+                             f"{rows.shape}")
+        if not np.all(np.isfinite(rows[:, [0, 1, 2, 4, 5, 6, 7]])):
+            raise ValueError("non-finite value")
+        if np.any(rows[:, :5] != rows[0, :5]):
+            raise ValueError("time, phase_joint, phase_teeth, limit, gain differ between rows")
+        time, joint, teeth, limit, gain = rows[0, :5]
+        orders = rows[:, 5]
+        if joint not in range(len(JOINT_NAMES)):
+            raise ValueError(f"phase_joint {joint:g} is not a joint index 0-"
+                             f"{len(JOINT_NAMES) - 1}")
+        if not (teeth.is_integer() and 1 <= teeth <= MAX_TEETH):
+            raise ValueError(f"phase_teeth {teeth:g} is not a tooth count 1-{MAX_TEETH}")
+        if not (limit > 0 and time >= 0 and 0.0 <= gain <= 1.0):
+            raise ValueError("need limit > 0, time >= 0 and gain in [0, 1]")
+        if not (np.all(orders == np.round(orders)) and np.all((orders >= 1)
+                & (orders <= MAX_ORDER)) and len(set(orders)) == len(orders)):
+            raise ValueError(f"orders must be distinct integers 1-{MAX_ORDER}")
+        weights = np.empty(2 * len(rows))
+        weights[0::2], weights[1::2] = rows[:, 6], rows[:, 7]
+        return cls(float(time), orders.astype(np.int64), weights, int(joint), float(teeth),
+                   float(gain), float(limit))
+
+
+@dataclass(frozen=True)
+class HeldRipple:
+    """Torque ripple samples [N m], each held from its time [s] until the next."""
+
+    time: np.ndarray
+    torque: np.ndarray
+
+    @property
+    def stamp(self) -> int:
+        """The stamp of the block it answers: its first row's time."""
+        return stamp_ns(float(self.time[0]))
+
+    def rows(self) -> np.ndarray:
+        return np.column_stack([self.time, self.torque])
+
+    @classmethod
+    def from_rows(cls, rows: np.ndarray) -> HeldRipple:
+        rows = np.asarray(rows, dtype=float)
+        if rows.ndim != 2 or rows.shape[1] != len(RIPPLE_SAMPLE_COLUMNS) or len(rows) == 0:
+            raise ValueError(f"need (samples, {len(RIPPLE_SAMPLE_COLUMNS)}) rows, got "
+                             f"{rows.shape}")
+        if not np.all(np.isfinite(rows)):
+            raise ValueError("non-finite value")
+        if np.any(np.diff(rows[:, 0]) <= 0) or rows[0, 0] < 0:
+            raise ValueError("times must be >= 0 and increase")
+        return cls(rows[:, 0].copy(), rows[:, 1].copy())
+
+
+def sensor_rows(times: Sequence[float] | np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """A sensor block's data: the time column before the kernel's output rows."""
+    return np.column_stack([np.asarray(times, dtype=float), rows])
