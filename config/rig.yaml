@@ -15,6 +15,8 @@
     time_step: 1.1111111111111112e-05  # internal RK4 step [s], 1/90000: nine per 10 kHz sample; the paper used 1.0e-6
     friction: xu               # Xu et al. 2007 EHL friction, or none
     start: feedforward         # rest | feedforward
+    transport: blocks          # blocks (real time at 10 kHz) | samples (the paper's timing)
+    block_size: 10             # samples per block: the PID and the FxLMS answer once per block
 plant_node:
   ros__parameters:
     mode: lockstep             # lockstep | realtime
@@ -27,6 +29,7 @@ plant_node:
     ripple_fade: 0.01          # [s] a dropped or stale ripple fades to zero over this
     command_max_age: 0.05      # [s] realtime: older commands are stale
     stats_period: 1.0          # [s] realtime: /rig/timing period
+    monitor_rate: 100.0        # [Hz] blocks: per-sample topics for ROS tools (the bag has all)
 pid_node:
   ros__parameters:
     kp: 2.5                    # [N m s/rad]

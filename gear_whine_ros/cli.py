@@ -387,7 +387,8 @@ def _rig(args: argparse.Namespace) -> int:
         raise GearWhineError(f"--domain-id {args.domain_id}: must be 0-232 (Fast DDS)")
     run = run_rig(args.controller, args.duration, Path(args.out), args.mode, args.rate,
                   Path(args.params) if args.params else None, args.domain_id,
-                  echo=not args.quiet, foxglove=args.foxglove)
+                  echo=not args.quiet, foxglove=args.foxglove, transport=args.transport,
+                  block_size=args.block_size)
     failed = {name: code for name, code in run.exit_codes.items() if code not in (0, None)}
     if run.exit_codes.get("plant_node") != 0 or not run.bag.is_dir():
         print(f"rig: the plant stopped with exit code {run.exit_codes.get('plant_node')}; "

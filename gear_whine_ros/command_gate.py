@@ -13,19 +13,29 @@ the latest usable value of each command source and says who is still silent:
 
 A command that is not finite (NaN/inf) counts as an answer but keeps the source's last
 good value: no NaN reaches the drive torque. Commands stamped for another tick are
-ignored (late answers to earlier ticks, early ones to later ticks).
+ignored (late answers to earlier ticks, early ones to later ticks). A command may also
+be an object (the motor's harmonic coefficients, checked when its message was read):
+`held` and `gain` give it and its fade, `total` sums the numbers only.
+
+In block transport a gate tick is a block (its last sample's stamp).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
+
+
+def usable(value: Any) -> bool:
+    """A number must be finite; an object command was checked when it was read."""
+    return math.isfinite(value) if isinstance(value, float | int) else value is not None
 
 
 @dataclass
 class _Source:
     required: bool
-    value: float = 0.0
+    value: Any = 0.0
     answered: bool = False
     dropped: bool = False
     fade: float = 1.0  # 1: full value, falls to 0 while dropped
@@ -36,8 +46,8 @@ class CommandGate:
     """Commands per tick from named sources (e.g. topic names)."""
 
     def __init__(self, required: tuple[str, ...], optional: tuple[str, ...] = (),
-                 fade_ticks: int = 100) -> None:
-        if fade_ticks < 1:
+                 fade_ticks: float = 100) -> None:
+        if not fade_ticks >= 1:
             raise ValueError("fade_ticks must be >= 1")
         self.sources = {name: _Source(True) for name in required}
         self.sources.update({name: _Source(False) for name in optional})
@@ -53,19 +63,19 @@ class CommandGate:
             if src.dropped:
                 src.fade = max(src.fade - self.fade_step, 0.0)
 
-    def offer(self, name: str, stamp_ns: int, value: float) -> bool:
+    def offer(self, name: str, stamp_ns: int, value: Any) -> bool:
         """A command from a source; True if it answers the current tick."""
         src = self.sources.get(name)
         if src is None or stamp_ns != self.tick_ns:
             return False
         src.answered = True
-        if math.isfinite(value):
+        if usable(value):
             src.value = value
         else:
             src.invalid += 1
             if src.invalid == 1:
-                self.messages.append(f"{name}: non-finite command ignored, holding "
-                                     f"{src.value:g} (reported once)")
+                self.messages.append(f"{name}: non-finite command ignored, holding the last "
+                                     "(reported once)")
         if src.dropped:
             src.dropped = False
             src.fade = 1.0
@@ -90,17 +100,30 @@ class CommandGate:
             if not src.required:
                 src.dropped = True
                 self.messages.append(f"{name}: silent beyond the timeout, going on without it "
-                                     f"(its {src.value:g} fades to zero)")
+                                     "(its command fades to zero)")
         return [n for n in silent if self.sources[n].required]
 
-    def value(self, name: str) -> float:
-        """The value to apply for a source this tick (faded if dropped)."""
+    def held(self, name: str) -> Any:
+        """The latest usable command of a source."""
+        return self.sources[name].value
+
+    def gain(self, name: str) -> float:
+        """The fade of a source this tick: 1, falling to 0 while it is dropped."""
         src = self.sources[name]
-        return src.value * (src.fade if src.dropped else 1.0)
+        return src.fade if src.dropped else 1.0
+
+    def fading(self, name: str) -> bool:
+        """The source is dropped: its value fades further every tick."""
+        return self.sources[name].dropped
+
+    def value(self, name: str) -> float:
+        """The value to apply for a numeric source this tick (faded if dropped)."""
+        return self.sources[name].value * self.gain(name)
 
     def total(self) -> float:
-        """The sum of all sources: e.g. M_d = T_s + y (eq. 21)."""
-        return sum(self.value(name) for name in self.sources)
+        """The sum of the numeric sources: e.g. M_d = T_s + y (eq. 21)."""
+        return sum(self.value(n) for n, s in self.sources.items()
+                   if isinstance(s.value, float | int))
 
     def take_messages(self) -> list[str]:
         out, self.messages = self.messages, []

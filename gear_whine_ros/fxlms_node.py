@@ -1,13 +1,18 @@
 """fxlms_node: the FxLMS torque-ripple controller as a ROS 2 node (thin, on control.fxlms).
 
-For every tick it pairs the encoder message with the error-signal message of the same
-stamp, runs one FxLMS update and sends the ripple for that tick through its torque
-sink (ros/torque_sinks.py, chosen by the `drive.*` parameters: the ROS topic
-/drive/torque_ripple by default, or an ODrive or CiA 402 drive over CAN through the
-drive guard; the algorithm does not change). Before
+Blocks transport (transport.py): for every /rig/sensor_block it runs the FxLMS update
+on each sample (its encoder angle and speed, its error signal) and answers with its
+weights as harmonic coefficients, in force from the block's last sample on (the motor
+synthesises the ripple from them). Samples transport: for every tick it pairs the
+encoder message with the error-signal message of the same stamp, runs one update and
+answers with the ripple for that tick. Either answer goes through the torque sink
+(ros/torque_sinks.py, chosen by the `drive.*` parameters: the ROS topic by default,
+/drive/ripple_coefficients or /drive/torque_ripple, or an ODrive or CiA 402 drive
+over CAN through the drive guard; the algorithm does not change). Before
 `control_start` [s of the stamps' time] the controller answers zero (baseline).
 /fxlms/weights is published after every tick whose index (stamp / period) is a
-multiple of `weights_every`: the ticks the offline runner records weights at.
+multiple of `weights_every` (with blocks: after the block holding such a tick): the
+ticks the offline runner records weights at.
 
 Observer mode (`observer: true`), against a replayed bag whose plant does not react:
 the recorded error is taken as the disturbance d and the controller adapts on the
@@ -24,10 +29,12 @@ import math
 import sys
 from dataclasses import dataclass
 
+import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from gear_whine_ros.closed_loop import ERROR_COLUMNS
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
 from gear_whine_ros.control.observer import Observer
 from gear_whine_ros.control.secondary_path import load_secondary_path
@@ -36,6 +43,7 @@ from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file
 from gear_whine_ros.ros import messages
+from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.messages import message_class
 from gear_whine_ros.ros.parameters import declare, declare_value
 from gear_whine_ros.ros.runtime import qos, run_node
@@ -47,7 +55,13 @@ from gear_whine_ros.topics import (
     GEAR_ANGULAR_ACCEL,
     GEAR_BEARING_IMU,
     PINION_ANGULAR_ACCEL,
+    SENSOR_BLOCK,
 )
+from gear_whine_ros.transport import SAMPLE_ROWS, SENSOR_COLUMNS, Transport, weights_due
+
+# Where the encoder's gear angle and speed are in a sensor block's rows.
+GEAR_ANGLE = SENSOR_COLUMNS.index("position_gear")
+GEAR_SPEED = SENSOR_COLUMNS.index("velocity_gear")
 
 PENDING_TICKS = 100  # half-paired ticks kept while waiting for their partner message
 
@@ -65,6 +79,7 @@ class FxlmsNode(Node):
         super().__init__("fxlms_node", **kwargs)
         rig = declare(self, RigParameters)
         config = declare(self, FxlmsConfig)
+        self.transport = declare(self, Transport)
         table = declare_value(self, "secondary_path", "", "secondary-path table CSV (empty: "
                               "the shipped one of the error signal)")
         self.control_start = declare_value(self, "control_start", 0.5, "time of the stamps "
@@ -82,26 +97,39 @@ class FxlmsNode(Node):
                                  "be finite and >= 0 s")
         self.period = rig.sensor_period
         self.enable_tick = round(self.control_start / self.period)
-        path = load_secondary_path(table or secondary_path_file(config.error_signal))
+        path = load_secondary_path(table or secondary_path_file(config.error_signal,
+                                                                  self.transport.blocks))
         self.controller = FxlmsController(config, path, rig.sensor_period, rig.teeth_gear,
                                           rig.mesh_frequency)
         # Compile (or load) the update before the node appears on the graph (see pid_node).
         warm = FxlmsController(config, path, rig.sensor_period, rig.teeth_gear,
                                rig.mesh_frequency)
         (Observer(warm) if observer else warm).update(0.0, 0.0, 0.0)
+        warm.update_block(np.zeros(1), np.zeros(1), np.zeros(1), 1, 1)
+        warm.harmonic_ripple(0.0)
+        if observer:
+            Observer(warm).update_in_block(0.0, 0.0, 0.0, True)
         self.observer = Observer(self.controller) if observer else None
         drive = declare(self, DriveOptions, prefix="drive.")
-        self.sink = sink if sink is not None else make_sink(self, drive, rig.sensor_period)
+        self.sink = sink if sink is not None else make_sink(self, drive, rig.sensor_period,
+                                                            self.transport)
         self.weights_pub = self.create_publisher(Float64MultiArray, FXLMS_WEIGHTS.name,
                                                  qos(FXLMS_WEIGHTS))
         self.pending: dict[int, _Tick] = {}
         self.ticks = 0
         self.bad_messages = 0
+        signal = config.error_signal
+        if self.transport.blocks:
+            self.block = self.transport.block_size
+            self.error_column = 1 + ERROR_COLUMNS[signal]  # the time column first
+            self.blocks = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
+            self.create_subscription(Float64MultiArray, SENSOR_BLOCK.name, self.on_block,
+                                     qos(SENSOR_BLOCK), raw=True)
+            return
         # Serialized in (read in place, ros.wire): a tick costs microseconds.
         self.encoder = MessageReader(ENCODER, ("position", "velocity"))
         self.create_subscription(JointState, ENCODER.name, self.on_encoder, qos(ENCODER),
                                  raw=True)
-        signal = config.error_signal
         self.velocity_error = signal == "gear_angular_velocity"  # from the encoder itself
         if not self.velocity_error:
             spec, field = {
@@ -112,6 +140,28 @@ class FxlmsNode(Node):
             self.error = MessageReader(spec, (field,))
             self.create_subscription(message_class(spec.msgtype), spec.name, self.on_error,
                                      qos(spec), raw=True)
+
+    def on_block(self, data: bytes) -> None:
+        rows = self.blocks.decode(data)
+        if rows is None or len(rows) != self.block or not np.all(np.isfinite(rows[:, 0])):
+            self._report_bad()  # no block of this graph's size: nothing to answer
+            return
+        first = round(rows[0, 0] / self.period)  # tick index, from 1 as its stamp k T
+        theta, speed, error = rows[:, GEAR_ANGLE], rows[:, GEAR_SPEED], rows[:, self.error_column]
+        before = self.controller.invalid_samples
+        if self.observer is not None:
+            for i in range(len(rows)):
+                self.controller.enabled = first + i >= self.enable_tick
+                self.observer.update_in_block(theta[i], speed[i], error[i], i == len(rows) - 1)
+        else:
+            self.controller.update_block(theta, speed, error, first, self.enable_tick)
+        if self.controller.invalid_samples > before:
+            self._report_bad()
+        self.sink.send_harmonic(self.controller.harmonic_ripple(float(rows[-1, 0])))
+        self.ticks += len(rows)
+        if weights_due(first, first + len(rows) - 1, self.weights_every):
+            self.weights_pub.publish(messages.labelled_array(self.controller.weight_fields(),
+                                                             self.controller.weights))
 
     def on_encoder(self, data: bytes) -> None:
         read = self.encoder.read(data)

@@ -21,6 +21,7 @@ from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.plant_options import PlantOptions
 from gear_whine_ros.resources import config_dir
+from gear_whine_ros.transport import Transport
 
 CONTROLLER_SETUPS = ("none", *CONTROLLERS)  # none, A, B, C
 
@@ -42,11 +43,13 @@ def _names(*classes: type) -> frozenset[str]:
 FXLMS_NODE_OPTIONS = frozenset({"secondary_path", "control_start", "weights_every", "observer"})
 RECORDER = NodeSpec("recorder_node", "gear_whine_ros.recorder_node",
                     frozenset({"output", "chunk_period"}))
-PID = NodeSpec("pid_node", "gear_whine_ros.pid_node", _names(RigParameters, PidGains))
+PID = NodeSpec("pid_node", "gear_whine_ros.pid_node",
+               _names(RigParameters, PidGains, Transport))
 FXLMS = NodeSpec("fxlms_node", "gear_whine_ros.fxlms_node",
-                 _names(RigParameters, FxlmsConfig) | FXLMS_NODE_OPTIONS
+                 _names(RigParameters, FxlmsConfig, Transport) | FXLMS_NODE_OPTIONS
                  | {f"drive.{name}" for name in _names(DriveOptions)})
-PLANT = NodeSpec("plant_node", "gear_whine_ros.plant_node", _names(RigParameters, PlantOptions))
+PLANT = NodeSpec("plant_node", "gear_whine_ros.plant_node",
+                 _names(RigParameters, PlantOptions, Transport))
 # The optional live view; its parameters are foxglove_bridge.FoxgloveOptions' fields,
 # spelled out so that reading the graph does not load the Foxglove SDK.
 FOXGLOVE = NodeSpec("foxglove_node", "gear_whine_ros.foxglove_node",
@@ -105,6 +108,7 @@ class GraphSetup:
 
     rig: RigParameters
     plant: PlantOptions
+    transport: Transport
     gains: PidGains
     fxlms: FxlmsConfig | None
     fxlms_options: dict[str, Any]
@@ -114,12 +118,16 @@ def validate(controller: str, params: dict[str, dict[str, Any]]) -> GraphSetup:
     """Build every node's parameter objects, so a bad value fails before any node starts."""
     plant = params["plant_node"]
     rig = RigParameters.from_mapping(_pick(plant, RigParameters), origin="plant_node")
+    transport = Transport.from_mapping(_pick(plant, Transport), origin="plant_node")
     for node in ("pid_node", "fxlms_node"):
         other = RigParameters.from_mapping(_pick(params[node], RigParameters), origin=node)
+        theirs = Transport.from_mapping(_pick(params[node], Transport), origin=node)
         if controller != "none" or node == "pid_node":
             differs = sorted(k for k, v in other.as_dict().items() if rig.as_dict()[k] != v)
+            differs += [k for k in ("transport", "block_size")
+                        if getattr(theirs, k) != getattr(transport, k)]
             if differs:
-                raise ParameterError(f"{node} and plant_node disagree on the rig parameter(s) "
+                raise ParameterError(f"{node} and plant_node disagree on the parameter(s) "
                                      f"{', '.join(differs)}: put them under '/**'")
     options = PlantOptions.from_mapping(_pick(plant, PlantOptions), origin="plant_node")
     if options.fxlms != (controller != "none"):
@@ -133,4 +141,4 @@ def validate(controller: str, params: dict[str, dict[str, Any]]) -> GraphSetup:
             values["harmonics"] = tuple(values["harmonics"])
         fxlms = FxlmsConfig(**values)
     extra = {k: v for k, v in params["fxlms_node"].items() if k in FXLMS_NODE_OPTIONS}
-    return GraphSetup(rig, options, gains, fxlms, extra)
+    return GraphSetup(rig, options, transport, gains, fxlms, extra)

@@ -1,9 +1,11 @@
 """pid_node: the PID speed controller as a ROS 2 node (thin wrapper on control.pid).
 
-Subscribes /rig/encoder, answers every encoder message with the steady torque T_s on
-/drive/steady_torque, stamped with the encoder message's stamp (the tick it answers),
-so the plant can match commands to ticks in lock-step and measure their age in real
-time. Parameters: the rig's (operating point, for the set point and the feed-forward
+Blocks transport (transport.py): subscribes /rig/sensor_block and answers every block
+once with the steady torque T_s from the block's drive speeds (a speed loop at
+sensor_rate / block_size). Samples transport: subscribes /rig/encoder and answers
+every tick. The answer goes to /drive/steady_torque stamped with the last sample it
+answers, so the plant can match commands to blocks in lock-step and measure their age
+in real time. Parameters: the rig's (operating point, for the set point and the feed-forward
 start) and the PID gains, from the parameter file (`/**` and `pid_node` sections).
 A malformed encoder message (wrong joints, a NaN speed) holds the last output and is
 reported once; one whose stamp cannot be read is not answered (there is no tick to
@@ -15,17 +17,23 @@ from __future__ import annotations
 import math
 import sys
 
+import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from gear_whine_ros.control.pid import PidGains, PidSpeedController
 from gear_whine_ros.physics.geometry import gear_geometry
 from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.parameters import declare
 from gear_whine_ros.ros.runtime import qos, run_node
 from gear_whine_ros.ros.wire import MessageReader, TickWire
-from gear_whine_ros.topics import ENCODER, STEADY_TORQUE
+from gear_whine_ros.topics import ENCODER, SENSOR_BLOCK, STEADY_TORQUE
+from gear_whine_ros.transport import SAMPLE_ROWS, SENSOR_COLUMNS, Transport, stamp_ns
+
+DRIVE_SPEED = SENSOR_COLUMNS.index("velocity_drive")  # the drive shaft's (paper Fig. 5)
 
 
 class PidNode(Node):
@@ -35,22 +43,42 @@ class PidNode(Node):
         super().__init__("pid_node", **kwargs)
         rig = declare(self, RigParameters)
         gains = declare(self, PidGains)
+        self.transport = declare(self, Transport)
         g = gear_geometry(rig)
         target = 2.0 * math.pi * rig.mesh_frequency / rig.teeth_gear
-        self.pid = PidSpeedController(gains, target, rig.sensor_period)
+        self.block = self.transport.control_block
+        period = rig.sensor_period * self.block
+        self.pid = PidSpeedController(gains, target, period)
         # Compile (or load) the update now, before the node appears on the graph: a
         # first tick that waits seconds for numba would look like a silent node.
-        PidSpeedController(gains, target, rig.sensor_period).update(target)
+        PidSpeedController(gains, target, period).update_block(np.full(self.block, target))
         if rig.start == "feedforward":
             self.pid.preset(rig.load_torque * g.base_radius_gear / g.base_radius_pinion, target)
         self.publisher = self.create_publisher(WrenchStamped, STEADY_TORQUE.name,
                                                qos(STEADY_TORQUE))
         self.wire = TickWire()
-        self.reader = MessageReader(ENCODER, ("velocity",))
-        # Serialized in, serialized out: a tick costs microseconds, not a deserialisation.
-        self.create_subscription(JointState, ENCODER.name, self.on_encoder, qos(ENCODER),
-                                 raw=True)
         self.bad_messages = 0
+        # Serialized in, serialized out: a tick costs microseconds, not a deserialisation.
+        if self.transport.blocks:
+            self.blocks = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
+            self.create_subscription(Float64MultiArray, SENSOR_BLOCK.name, self.on_block,
+                                     qos(SENSOR_BLOCK), raw=True)
+        else:
+            self.reader = MessageReader(ENCODER, ("velocity",))
+            self.create_subscription(JointState, ENCODER.name, self.on_encoder, qos(ENCODER),
+                                     raw=True)
+
+    def on_block(self, data: bytes) -> None:
+        rows = self.blocks.decode(data)
+        if rows is None or len(rows) != self.block or not np.isfinite(rows[-1, 0]):
+            self._report_bad()
+            return  # no block of this graph's size: nothing to answer
+        speeds = rows[:, DRIVE_SPEED]
+        if not np.all(np.isfinite(speeds)):
+            self._report_bad()
+        torque = self.pid.update_block(speeds)  # a non-finite speed holds the output
+        self.publisher.publish(self.wire.torque(STEADY_TORQUE.name, stamp_ns(rows[-1, 0]),
+                                                torque))
 
     def on_encoder(self, data: bytes) -> None:
         read = self.reader.read(data)
@@ -67,8 +95,9 @@ class PidNode(Node):
     def _report_bad(self) -> None:
         self.bad_messages += 1
         if self.bad_messages == 1:
+            topic = SENSOR_BLOCK.name if self.transport.blocks else ENCODER.name
             self.get_logger().warning(
-                f"{ENCODER.name}: malformed or non-finite message, holding T_s = "
+                f"{topic}: malformed or non-finite message, holding T_s = "
                 f"{self.pid.output:.4g} N m (reported once)")
 
 

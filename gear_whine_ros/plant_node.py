@@ -1,63 +1,78 @@
 """plant_node: the 8-DOF rig as a ROS 2 node (thin, on physics.plant).
 
-Each tick k (simulation time t_k = k T) the plant has integrated [t_(k-1), t_k] under
-the drive torque M_d commanded for t_(k-1), publishes its sensors and ground truth
-stamped t_k, and takes the commands that answer tick k (stamped t_k): M_d = T_s + y,
-published on /drive/torque stamped t_k and applied (zero-order hold) over the next
-period, the offline runner's timing exactly (simulate.py).
+Transport (transport.py; parameters `transport`, `block_size`, shared by the graph):
 
-* lockstep (default): the plant publishes /clock and advances only once every
-  active controller has answered the tick (command_gate.CommandGate); a silent PID
-  is an error naming it, a silent FxLMS is dropped and its ripple fades out. It
-  never leads the recorder by more than `recorder_window` ticks, so no message is
-  overwritten in a publisher's history before it is recorded.
-* realtime: ticks are paced by the wall clock and nobody is waited for; each tick
-  applies the latest command (realtime.LatestCommands), and the deadline misses,
-  command age, jitter and latency are measured (realtime.TimingStats), published on
-  /rig/timing and printed at shutdown.
+* blocks (default): the plant integrates a block of block_size sensor periods under
+  the commands answering the previous block (the steady torque held, the torque ripple
+  synthesised at every physics step from the FxLMS's harmonic coefficients, or held
+  from a drive's frames), then publishes /rig/sensor_block and /drive/applied_block;
+  the per-sample topics go out at `monitor_rate` for ROS tools.
+* samples: every tick the sensor topics go out, the PID and the FxLMS answer, and
+  M_d = T_s + y is applied over the next period (the paper's timing); the recorder's
+  blocks are gathered over block_size ticks.
 
-Sensor messages go out as patched CDR templates (ros.wire): a tick costs a few
-microseconds of serialisation instead of a few hundred.
+Timing mode (`mode`):
+
+* lockstep (default): the plant publishes /clock and goes on only once every active
+  controller has answered the block (tick) just published (command_gate.CommandGate):
+  a silent PID is an error naming it, a silent FxLMS is dropped and its ripple fades
+  out. It never leads the recorder by more than `recorder_window` ticks.
+  Deterministic, and the offline runner's samples exactly (simulate.py).
+* realtime: blocks paced against the monotonic clock, nobody waited for; each block
+  applies the latest commands (realtime.LatestCommands: stale ones held or faded),
+  counts the late blocks and the commands that missed theirs, and measures jitter and
+  latency (realtime.TimingStats, /rig/timing, the summary file). The loop runs with
+  SCHED_FIFO, on a CPU of its own and without garbage collection where permitted
+  (realtime.realtime_process), and says what was not.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
-from geometry_msgs.msg import WrenchStamped
+import numpy as np
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, Int64
 
 from gear_whine_ros.command_gate import CommandGate
 from gear_whine_ros.errors import GraphError, InputFileError
+from gear_whine_ros.physics.motor import HarmonicRipple, HeldRipple, MotorCommand
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import Plant
 from gear_whine_ros.plant_options import PlantOptions
-from gear_whine_ros.realtime import LatestCommands, TimingStats, format_timing
+from gear_whine_ros.realtime import (
+    LatestCommands,
+    TimingStats,
+    format_timing,
+    no_garbage_collection,
+    realtime_process,
+)
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.parameters import declare
+from gear_whine_ros.ros.plant_inputs import RIPPLE, STEADY, PlantInputs
+from gear_whine_ros.ros.plant_outputs import PlantOutputs
 from gear_whine_ros.ros.runtime import SPIN_STEP, qos, run_node
-from gear_whine_ros.ros.wire import SENSOR_TOPICS, MessageReader, TickWire
+from gear_whine_ros.simulate import run_ticks
 from gear_whine_ros.topics import (
-    DRIVE_TORQUE,
+    APPLIED_BLOCK,
+    ENCODER,
     RECORDER_PROGRESS,
     RIG_TIMING,
+    SENSOR_BLOCK,
     STEADY_TORQUE,
-    TOPICS_BY_NAME,
-    TORQUE_RIPPLE,
 )
+from gear_whine_ros.transport import Transport
 
 SETTLE = 0.5  # [s] after discovery, for the peers' side of the matching to complete
 FINAL_WAIT = 10.0  # [s] longest wait for the recorder to confirm the last tick
-LATENCY_RING = 4096  # ticks whose publish times are kept for the latency
-DRAIN_MAX = 64  # callbacks handled at most before a realtime tick
+LATENCY_RING = 4096  # blocks whose publish times are kept for the latency
+DRAIN_MAX = 64  # callbacks handled at most before a realtime block
 
 
 class PlantNode(Node):
@@ -67,62 +82,65 @@ class PlantNode(Node):
         super().__init__("plant_node", **kwargs)
         self.rig = declare(self, RigParameters)
         self.options = declare(self, PlantOptions)
+        self.transport = declare(self, Transport)
         self.plant = Plant(self.rig)
         self.plant.reset()
-        Plant(self.rig).step_row(0.0)  # compile before appearing on the graph (pid_node)
+        warm = Plant(self.rig)  # compile before appearing on the graph (pid_node)
+        warm.step_row(0.0)
+        warm.step_block(1, MotorCommand(0.0))
+        self.block = self.transport.control_block  # samples per control period
         self.period_ns = round(self.plant.period * 1e9)
-        self.wire = TickWire()
-        self.sensor_pubs = [(topic, self.create_publisher(
-            messages.message_class(TOPICS_BY_NAME[topic].msgtype), topic,
-            qos(TOPICS_BY_NAME[topic]))) for topic in SENSOR_TOPICS]
-        self.torque_pub = self.create_publisher(WrenchStamped, DRIVE_TORQUE.name,
-                                                qos(DRIVE_TORQUE))
-        self.clock_pub = self.create_publisher(Clock, "/clock", 10)
+        self.block_ns = self.period_ns * self.block
+        clock_every = max(1, round(self.rig.sensor_rate / self.options.clock_rate))
+        self.outputs = PlantOutputs(self, self.plant.period, self.transport.block_size,
+                                    clock_every)
         self.timing_pub = self.create_publisher(Float64MultiArray, RIG_TIMING.name,
                                                 qos(RIG_TIMING))
-        self.clock_every = max(1, round(self.rig.sensor_rate / self.options.clock_rate))
-        # What the PID's preset answers before its first tick (control.pid.preset).
+        # What the PID's preset answers before its first block (control.pid.preset).
         self.initial_steady = (self.plant.static_drive_torque
                                if self.rig.start == "feedforward" else 0.0)
-        optional = (TORQUE_RIPPLE.name,) if self.options.fxlms else ()
-        fade_ticks = max(1, round(self.options.ripple_fade / self.plant.period))
-        self.gate = CommandGate((STEADY_TORQUE.name,), optional, fade_ticks=fade_ticks)
-        self.latest = LatestCommands({STEADY_TORQUE.name: self.initial_steady}, optional,
-                                     round(self.options.command_max_age * 1e9), fade_ticks)
-        self.stats = TimingStats(self.plant.period)
+        optional = (RIPPLE,) if self.options.fxlms else ()
+        fade_samples = max(1.0, self.options.ripple_fade / self.plant.period)
+        fade_periods = max(1.0, fade_samples / self.block)  # gate ticks: blocks
+        self.fade_step = 1.0 / (fade_periods * self.block)  # per sample, while fading
+        self.gate = CommandGate((STEADY,), optional, fade_ticks=fade_periods)
+        self.latest = LatestCommands({STEADY: self.initial_steady}, optional,
+                                     round(self.options.command_max_age * 1e9), fade_periods)
+        self.stats = TimingStats(self.plant.period * self.block)
         self.published_at = [math.nan] * LATENCY_RING
         self.progress = -1
-        self.invalid_commands = 0
+        self.invalid: dict[str, int] = {}
         self.callbacks = 0
-        self.readers = {spec.name: MessageReader(spec, ("wrench.torque.z",))
-                        for spec in (STEADY_TORQUE, TORQUE_RIPPLE)}
-        for spec in (STEADY_TORQUE, TORQUE_RIPPLE):
-            self.create_subscription(WrenchStamped, spec.name,
-                                     lambda data, name=spec.name: self.on_command(name, data),
-                                     qos(spec), raw=True)
+        self.realtime = self.options.mode == "realtime"
+        self.inputs = PlantInputs(self, self.transport.blocks, self.on_command,
+                                  self.on_invalid)
         self.create_subscription(Int64, RECORDER_PROGRESS.name, self.on_progress,
                                  qos(RECORDER_PROGRESS))
-        self.realtime = self.options.mode == "realtime"
+        rate = self.options.monitor_rate
+        self.monitor_every = (0 if rate == 0 else
+                              max(1, round(self.rig.sensor_rate / rate / self.block)))
         self.ticks = 0
         self.wall = 0.0
 
     # ---------------------------------------------------------------- callbacks
-    def on_command(self, name: str, data: bytes) -> None:
+    def on_command(self, source: str, stamp: int, value: Any) -> None:
         self.callbacks += 1
-        read = self.readers[name].read(data)
-        if read is None:
-            self.invalid_commands += 1
-            if self.invalid_commands == 1:
-                self.get_logger().warning(f"{name}: a malformed command ignored (reported "
-                                          "once)")
-            return
-        stamp, (value,) = read
-        if self.realtime:
-            if self.latest.offer(name, stamp, value):
-                sent = self.published_at[(stamp // self.period_ns) % LATENCY_RING]
-                self.stats.answer(time.perf_counter() - sent)
-        else:
-            self.gate.offer(name, stamp, value)
+        if not self.realtime:
+            self.gate.offer(source, stamp, value)
+        elif self.latest.offer(source, stamp, value):
+            sent = self.published_at[(stamp // self.block_ns) % LATENCY_RING]
+            self.stats.answer(time.perf_counter() - sent)
+
+    def on_invalid(self, topic: str, why: str) -> None:
+        self.callbacks += 1
+        self.invalid[topic] = self.invalid.get(topic, 0) + 1
+        if self.invalid[topic] == 1:
+            self.get_logger().warning(f"{topic}: a malformed command ignored ({why}; "
+                                      "reported once)")
+
+    def on_progress(self, msg: Int64) -> None:
+        self.callbacks += 1
+        self.progress = max(self.progress, int(msg.data))
 
     def drain(self, spin) -> None:
         """Handle the callbacks that are ready now (spin_once handles one per call)."""
@@ -132,117 +150,203 @@ class PlantNode(Node):
             if self.callbacks == before:
                 return
 
-    def on_progress(self, msg: Int64) -> None:
-        self.callbacks += 1
-        self.progress = max(self.progress, int(msg.data))
-
-    # ---------------------------------------------------------------- one tick
+    # ---------------------------------------------------------------- helpers
     def stamp(self, k: int) -> int:
         """Stamp of tick k [ns], computed as the offline runner does."""
         return round(k * self.plant.period * 1e9)
-
-    def publish_sensors(self, k: int, stamp: int, values: list[float]) -> None:
-        for topic, pub in self.sensor_pubs:  # the encoder first: every controller needs it
-            pub.publish(self.wire.sensor(topic, stamp, values))
-        if k % self.clock_every == 0:
-            self.clock_pub.publish(Clock(clock=messages.stamp(stamp)))
-
-    def publish_torque(self, stamp: int, value: float) -> None:
-        self.torque_pub.publish(self.wire.torque(DRIVE_TORQUE.name, stamp, value))
 
     def log_messages(self, lines: list[str]) -> None:
         for line in lines:
             self.get_logger().warning(line)
 
+    def motor_command(self, held: Callable[[str], Any], gain: Callable[[str], float],
+                      fading: Callable[[str], bool]) -> MotorCommand:
+        """The motor's command for the next block from the gate's or latest's view."""
+        steady = float(held(STEADY))
+        if not self.options.fxlms:
+            return MotorCommand(steady)
+        ripple = held(RIPPLE)
+        if not isinstance(ripple, HarmonicRipple | HeldRipple):
+            ripple = None  # nothing received yet
+        return MotorCommand(steady, ripple, gain(RIPPLE),
+                            self.fade_step if fading(RIPPLE) else 0.0)
+
+    def publish_block(self, rows: np.ndarray, applied: np.ndarray) -> None:
+        """The block just integrated (its last tick is plant.ticks), with monitors."""
+        last = self.plant.ticks
+        times = np.arange(last - len(rows), last + 1) * self.plant.period
+        self.outputs.blocks(times[1:], rows, times[:-1], applied)
+        blocks_done = last // self.block
+        if self.monitor_every and blocks_done % self.monitor_every == 0:
+            self.outputs.samples(self.stamp(last), rows[-1].tolist())
+            self.outputs.torque(self.stamp(last - 1), float(applied[-1, 2]))
+        self.outputs.clock_now(self.stamp(last))
+
     # ---------------------------------------------------------------- the run
     def run(self, spin: Callable[[float], None], stopped: Callable[[], bool]) -> int:
-        """Wait for the peers, run ticks until the duration or a stop; print the summary."""
-        self.clock_pub.publish(Clock(clock=messages.stamp(0)))  # now() = 0 for every node
+        """Wait for the peers, run until the duration or a stop; print the summary."""
+        self.outputs.clock_now(0)  # now() = 0 for every node
         self.wait_for_peers(spin, stopped)
-        last = (round(self.options.duration / self.plant.period)
+        last = (run_ticks(self.options.duration, self.plant.period, self.transport)
                 if self.options.duration > 0 else None)
+        what = (f"blocks of {self.transport.block_size}" if self.transport.blocks
+                else "samples")
         self.get_logger().info(f"every peer is there: {self.options.mode}, "
-                               f"{self.rig.sensor_rate:g} Hz, ticking")
+                               f"{self.rig.sensor_rate:g} Hz, {what}, ticking")
         start = time.perf_counter()
         try:
-            if self.realtime:
-                self.run_realtime(spin, stopped, last)
+            if self.transport.blocks:
+                (self.run_realtime_blocks if self.realtime
+                 else self.run_lockstep_blocks)(spin, stopped, last)
+            elif self.realtime:
+                self.run_realtime_samples(spin, stopped, last)
             else:
-                self.run_lockstep(spin, stopped, last)
+                self.run_lockstep_samples(spin, stopped, last)
         finally:
             self.wall = time.perf_counter() - start
+            self.outputs.flush()
             self.finish(spin)
         return 0
 
-    def run_lockstep(self, spin, stopped, last: int | None) -> None:
+    def run_lockstep_blocks(self, spin, stopped, last: int | None) -> None:
+        command = MotorCommand(self.initial_steady)
+        window = self.options.recorder_window * self.period_ns
+        while not stopped() and (last is None or self.plant.ticks < last):
+            rows, applied = self.plant.step_block(self.block, command)
+            stamp = self.stamp(self.plant.ticks)
+            self.gate.start_tick(stamp)
+            self.publish_block(rows, applied)
+            self.ticks = self.plant.ticks
+            self.answers(spin, stopped, stamp)
+            command = self.motor_command(self.gate.held, self.gate.gain, self.gate.fading)
+            if self.options.recorder and stamp - self.progress > window:
+                self.wait_for_recorder(spin, stopped, stamp - window)
+        if self.ticks:  # what the last commands apply, so every tick has its torques
+            self.outputs.applied_only(self.ticks * self.plant.period,
+                                      self.plant.applied_now(command))
+
+    def run_lockstep_samples(self, spin, stopped, last: int | None) -> None:
         command = self.initial_steady
         window = self.options.recorder_window * self.period_ns
         k = 0
         while not stopped() and (last is None or k < last):
             k += 1
-            row = self.plant.step_row(command).tolist()
+            row = self.plant.step_row(command)
             stamp = self.stamp(k)
             self.gate.start_tick(stamp)
-            self.publish_sensors(k, stamp, row)
-            if not self.wait(spin, stopped, self.gate.ready, self.options.command_timeout):
-                if stopped():
-                    break
-                silent = self.gate.time_out()
-                self.log_messages(self.gate.take_messages())
-                if silent:
-                    raise GraphError(self.silence(silent, stamp))
-            self.log_messages(self.gate.take_messages())
+            self.outputs.samples(stamp, row.tolist())
+            self.outputs.clock(k, stamp)
+            self.answers(spin, stopped, stamp)
+            steady = self.gate.value(STEADY)
+            ripple = self.gate.value(RIPPLE) if self.options.fxlms else 0.0
             command = self.gate.total()
-            self.publish_torque(stamp, command)
+            self.outputs.torque(stamp, command)
+            self.outputs.gather(k * self.plant.period, row, steady, ripple, command)
             self.ticks = k
             if self.options.recorder and stamp - self.progress > window:
                 self.wait_for_recorder(spin, stopped, stamp - window)
 
-    def raise_priority(self) -> None:
-        """SCHED_FIFO for the pacing loop: the other nodes cannot preempt a tick."""
-        priority = self.options.realtime_priority
-        if priority == 0:
-            return
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        except (AttributeError, OSError) as exc:
-            self.get_logger().warning(f"no real-time priority ({exc}): ticks may be late "
-                                      "when the other nodes compete for the CPU")
+    def answers(self, spin, stopped, stamp: int) -> None:
+        """Lock-step: wait for every active controller's answer to the tick at `stamp`."""
+        if not self.wait(spin, stopped, self.gate.ready, self.options.command_timeout):
+            if stopped():
+                return
+            silent = self.gate.time_out()
+            self.log_messages(self.gate.take_messages())
+            if silent:
+                raise GraphError(self.silence(silent, stamp))
+            self.outputs.refresh(force=True)  # a controller that lost its topic?
+        self.log_messages(self.gate.take_messages())
 
-    def run_realtime(self, spin, stopped, last: int | None) -> None:
+    def run_realtime_blocks(self, spin, stopped, last: int | None) -> None:
+        period = self.plant.period * self.block
+        for line in realtime_process(self.options.realtime_priority,
+                                     self.options.realtime_cpu):
+            self.get_logger().warning(line)
+        with no_garbage_collection():
+            due = time.perf_counter() + period
+            next_stats = due + self.options.stats_period
+            while not stopped() and (last is None or self.plant.ticks < last):
+                while (now := time.perf_counter()) < due:  # commands arrive meanwhile
+                    spin(due - now)
+                start_stamp = self.stamp(self.plant.ticks)
+                self.latest.apply(start_stamp)
+                self.log_messages(self.latest.take_messages())
+                command = self.motor_command(self.latest.held, self.latest.gain,
+                                             self.latest.fading)
+                age = self.command_age(start_stamp)
+                rows, applied = self.plant.step_block(self.block, command)
+                self.published_at[(self.plant.ticks // self.block) % LATENCY_RING] = \
+                    time.perf_counter()
+                self.publish_block(rows, applied)
+                self.ticks = self.plant.ticks
+                finish = time.perf_counter()
+                self.stats.tick(due, now, finish, age)
+                # After an overrun (a late block) the schedule restarts from now instead
+                # of running a burst of late blocks.
+                due = max(due + period, finish)
+                if finish >= next_stats:
+                    next_stats = finish + self.options.stats_period
+                    self.publish_timing()
+        if self.ticks:
+            self.drain(spin)
+            self.latest.apply(self.stamp(self.ticks))
+            command = self.motor_command(self.latest.held, self.latest.gain,
+                                         self.latest.fading)
+            self.outputs.applied_only(self.ticks * self.plant.period,
+                                      self.plant.applied_now(command))
+
+    def command_age(self, start_stamp: int) -> float:
+        """[blocks] of the oldest command held: 0 if it answers the block just before."""
+        sources = (STEADY, RIPPLE) if self.options.fxlms else (STEADY,)
+        ages = [self.latest.age_ticks(s, start_stamp, self.block_ns) for s in sources]
+        return max((a for a in ages if math.isfinite(a)), default=math.nan)
+
+    def run_realtime_samples(self, spin, stopped, last: int | None) -> None:
         period = self.plant.period
-        self.raise_priority()
+        for line in realtime_process(self.options.realtime_priority,
+                                     self.options.realtime_cpu):
+            self.get_logger().warning(line)
         k = 0
-        due = time.perf_counter() + period
-        next_stats = due + self.options.stats_period
-        while not stopped() and (last is None or k < last):
-            self.drain(spin)  # every command that has arrived, also when running late
-            while (now := time.perf_counter()) < due:  # and more until the tick is due
-                spin(due - now)
-            stamp = self.stamp(k)
-            command = self.latest.apply(stamp)  # the M_d applied from t_k on
-            self.log_messages(self.latest.take_messages())
-            if k > 0:
-                self.publish_torque(stamp, command)
-            k += 1
-            row = self.plant.step_row(command).tolist()
-            stamp = self.stamp(k)
-            self.published_at[k % LATENCY_RING] = time.perf_counter()
-            self.publish_sensors(k, stamp, row)
-            self.ticks = k
-            finish = time.perf_counter()
-            self.stats.tick(due, now, finish,
-                            self.latest.age_ticks(STEADY_TORQUE.name, self.stamp(k - 1),
-                                                  self.period_ns))
-            # The next tick is due one period later; after an overrun (a missed deadline)
-            # the schedule restarts from now instead of running a burst of late ticks.
-            due = max(due + period, finish)
-            if finish >= next_stats:
-                next_stats = finish + self.options.stats_period
-                self.publish_timing()
+        row = self.plant.row  # step_row fills this buffer
+        with no_garbage_collection():
+            due = time.perf_counter() + period
+            next_stats = due + self.options.stats_period
+            while not stopped() and (last is None or k < last):
+                self.drain(spin)  # every command that has arrived, also when running late
+                while (now := time.perf_counter()) < due:  # and more until the tick is due
+                    spin(due - now)
+                stamp = self.stamp(k)
+                command = self.latest.apply(stamp)  # the M_d applied from t_k on
+                self.log_messages(self.latest.take_messages())
+                if k > 0:
+                    self.outputs.torque(stamp, command)
+                    self.outputs.gather(k * period, row, *self.held_torques(), command)
+                age = self.command_age(stamp)
+                k += 1
+                row = self.plant.step_row(command)
+                stamp = self.stamp(k)
+                self.published_at[k % LATENCY_RING] = time.perf_counter()
+                self.outputs.samples(stamp, row.tolist())
+                self.outputs.clock(k, stamp)
+                self.ticks = k
+                finish = time.perf_counter()
+                self.stats.tick(due, now, finish, age)
+                due = max(due + period, finish)
+                if finish >= next_stats:
+                    next_stats = finish + self.options.stats_period
+                    self.publish_timing()
         if k > 0:  # the command for the last tick, so every topic has one per tick
             self.drain(spin)
-            self.publish_torque(self.stamp(k), self.latest.apply(self.stamp(k)))
+            command = self.latest.apply(self.stamp(k))
+            self.outputs.torque(self.stamp(k), command)
+            self.outputs.gather(k * period, row, *self.held_torques(), command)
+
+    def held_torques(self) -> tuple[float, float]:
+        """Realtime samples: (T_s, y) of the last apply."""
+        ripple = (float(self.latest.held(RIPPLE)) * self.latest.gain(RIPPLE)
+                  if self.options.fxlms else 0.0)
+        return float(self.latest.held(STEADY)), ripple
 
     def publish_timing(self) -> None:
         window = self.stats.window()  # since the last publication: percentiles stay cheap
@@ -250,8 +354,7 @@ class PlantNode(Node):
 
     # ---------------------------------------------------------------- waiting
     def wait(self, spin, stopped, done: Callable[[], bool], timeout: float) -> bool:
-        """Spin until done() or the timeout [s] (wall clock) or a stop; True if done.
-        """
+        """Spin until done() or the timeout [s] (wall clock) or a stop; True if done."""
         if done():
             return True
         deadline = time.monotonic() + timeout
@@ -277,17 +380,21 @@ class PlantNode(Node):
         missing = []
         if self.count_publishers(STEADY_TORQUE.name) == 0:
             missing.append(f"pid_node (nobody publishes {STEADY_TORQUE.name})")
-        if self.options.fxlms and self.count_publishers(TORQUE_RIPPLE.name) == 0:
-            missing.append(f"fxlms_node (nobody publishes {TORQUE_RIPPLE.name})")
-        if self.options.recorder:
-            unrecorded = [t for t, p in self.sensor_pubs if p.get_subscription_count() == 0]
-            if self.count_publishers(RECORDER_PROGRESS.name) == 0 or unrecorded:
-                missing.append("recorder_node (start it, or set recorder:=false)")
-        encoder = self.sensor_pubs[0][1]
-        readers = 1 + int(self.options.fxlms) + int(self.options.recorder)
-        if not missing and encoder.get_subscription_count() < readers:
-            missing.append(f"{readers} subscribers of /rig/encoder (have "
-                           f"{encoder.get_subscription_count()})")
+        ripple_topics = self.inputs.ripple_topics
+        if self.options.fxlms and not any(self.count_publishers(t) for t in ripple_topics):
+            missing.append(f"fxlms_node (nobody publishes {' or '.join(ripple_topics)})")
+        blocks = {name: self.count_subscribers(name)
+                  for name in (SENSOR_BLOCK.name, APPLIED_BLOCK.name)}
+        if self.options.recorder and (self.count_publishers(RECORDER_PROGRESS.name) == 0
+                                      or not all(blocks.values())):
+            missing.append("recorder_node (start it, or set recorder:=false)")
+        # The controllers' input: the sensor blocks, or the encoder of every tick.
+        topic = SENSOR_BLOCK.name if self.transport.blocks else ENCODER.name
+        readers = 1 + int(self.options.fxlms) + int(
+            self.options.recorder and self.transport.blocks)
+        if not missing and self.count_subscribers(topic) < readers:
+            missing.append(f"{readers} subscribers of {topic} (have "
+                           f"{self.count_subscribers(topic)})")
         return missing
 
     def wait_for_peers(self, spin, stopped) -> None:
@@ -300,11 +407,15 @@ class PlantNode(Node):
         settle = time.monotonic() + SETTLE
         while time.monotonic() < settle and not stopped():
             spin(SETTLE / 10)
+        self.outputs.refresh(force=True)
 
     def silence(self, topics: list[str], stamp: int) -> str:
         names = []
-        for topic in topics:
-            nodes = sorted({i.node_name for i in self.get_publishers_info_by_topic(topic)})
+        for source in topics:
+            topic = STEADY_TORQUE.name if source == STEADY else " or ".join(
+                self.inputs.ripple_topics)
+            nodes = sorted({i.node_name for t in topic.split(" or ")
+                            for i in self.get_publishers_info_by_topic(t)})
             names.append(f"{', '.join(nodes)} (on {topic})" if nodes
                          else f"nobody publishes {topic} any more")
         return (f"lockstep: no answer to the tick at {stamp / 1e9:.4f} s within "
@@ -334,10 +445,13 @@ class PlantNode(Node):
     def summary(self) -> dict[str, object]:
         simulated = self.ticks * self.plant.period
         out: dict[str, object] = {
-            "mode": self.options.mode, "ticks": self.ticks, "simulated_s": simulated,
-            "wall_s": self.wall, "sensor_rate_hz": self.rig.sensor_rate,
+            "mode": self.options.mode, "transport": self.transport.transport,
+            "block_size": self.transport.block_size, "ticks": self.ticks,
+            "simulated_s": simulated, "wall_s": self.wall,
+            "sensor_rate_hz": self.rig.sensor_rate,
             "real_time_factor": simulated / self.wall if self.wall > 0 else 0.0,
             "cpu_s": time.process_time(),
+            "invalid_commands": dict(self.invalid),
         }
         if self.realtime:
             out["timing"] = self.stats.summary()

@@ -28,8 +28,10 @@ class PlantOptions:
                       "issue 4", choices=MODES)
     duration: float = _spec(0.0, "s", "simulated time to run, then stop (0: until stopped)",
                             "chosen", low=0.0, high=1e6)
-    fxlms: bool = _spec(True, "-", "an FxLMS node answers /drive/torque_ripple (false: the "
-                        "ripple is zero and nobody is waited for)", "chosen")
+    fxlms: bool = _spec(True, "-", "an FxLMS node answers every tick (samples transport: "
+                        "/drive/torque_ripple) or block (/drive/ripple_coefficients or "
+                        "/drive/ripple_samples); false: the ripple is zero and nobody is "
+                        "waited for", "chosen")
     recorder: bool = _spec(True, "-", "a recorder_node records the run: the plant waits for "
                            "it at start, never leads it by more than recorder_window ticks "
                            "in lockstep and lets it catch up before exiting", "chosen")
@@ -63,6 +65,15 @@ class PlantOptions:
                                    "process (Linux; needs root or CAP_SYS_NICE, else it runs "
                                    "unprivileged and says so); 0: ordinary scheduling",
                                    "chosen", low=0, high=99)
+    realtime_cpu: int = _spec(-1, "-", "realtime: the CPU the plant's process is pinned to "
+                              "(-1: the highest one it may use, so the other nodes keep the "
+                              "rest; -2: not pinned)", "chosen", low=-2, high=4095)
+    monitor_rate: float = _spec(100.0, "Hz", "blocks transport: the per-sample topics "
+                                "(encoder, accelerometers, angular accelerations, mesh, "
+                                "/drive/torque) for ROS tools and viewers, this many times per "
+                                "second of simulated time, each the last sample of a block "
+                                "(at most one per block; 0: none). The bag has every sample",
+                                "chosen", low=0.0, high=1e6)
     summary_file: str = _spec("", "path", "write the run's timing summary here as JSON at "
                               "shutdown (empty: only print it)", "chosen")
 

@@ -1,20 +1,24 @@
-"""recorder_node: records the rig topics to a rosbag2 (MCAP) bag, losing nothing.
+"""recorder_node: records the rig's run to a rosbag2 (MCAP) bag, every sample, losing nothing.
 
-Messages are taken serialized (`raw=True`) and written as they are: deserialising
-every message would cost several times the recording (platform notes). The bag is
-the offline runner's format (bag.raw_writer); log times are simulation time like
-there: a stamped message's header.stamp; the i-th /rig/mesh message gets the stamp of
-the i-th encoder message (both one per tick, in order), /fxlms/weights the stamp of
-the ripple its node published just before it (by the DDS source timestamps).
+The plant sends what it sampled and what its motor applied in blocks, in every
+transport (/rig/sensor_block, /drive/applied_block); the recorder pairs them by tick
+(bag.tick_assembly) and writes the per-sample topics of the bag contract, one message
+per tick, with the offline runner's writer (bag.rig_bag): the same bytes as
+`gear-whine simulate` writes for the same samples. /fxlms/weights is stamped with the
+tick of the FxLMS command its node published just before it (by the DDS source
+timestamps: /drive/torque_ripple, /drive/ripple_coefficients or /drive/ripple_samples),
+/rig/timing with the latest tick. Messages are taken serialized, without a callback
+each (ros.taps).
 
 The recorder tells the plant how far it got (/recorder/progress: the latest tick it
-holds on every plant and PID topic), so in lock-step the plant never outruns it by
-more than the topics' history. On SIGINT/SIGTERM it takes what is still arriving
-(until the topics are quiet, at most DRAIN_LIMIT) and finalises the bag. A chunk is
-closed at 1 MiB, or after `chunk_period` at the first moment nothing waits to be
-recorded, and handed to the OS at once, so after a SIGKILL the bag holds everything
-up to then (`gear-whine bag repair`); a write error (disk full) stops the recorder
-with one line, keeping the closed chunks.
+holds both blocks of), so in lock-step the plant never outruns it by more than the
+topics' history. Ticks are written HOLD behind the newest (weights from another node
+may come a little later than the ticks they follow). On SIGINT/SIGTERM it takes what is
+still arriving (until the topics are quiet, at most DRAIN_LIMIT) and finalises the bag.
+A chunk is closed at 1 MiB, or after `chunk_period` at the first moment nothing waits
+to be recorded, and handed to the OS at once, so after a SIGKILL the bag holds
+everything up to then (`gear-whine bag repair`); a write error (disk full) stops the
+recorder with one line, keeping the closed chunks.
 """
 
 from __future__ import annotations
@@ -22,45 +26,55 @@ from __future__ import annotations
 import math
 import sys
 import time
-from array import array
 from collections import deque
 
+import numpy as np
 from rclpy.node import Node
-from std_msgs.msg import Int64
+from rclpy.serialization import deserialize_message
+from std_msgs.msg import Float64MultiArray, Int64
 
-from gear_whine_ros.bag.raw_writer import RawBagWriter
+from gear_whine_ros.bag.rig_bag import RigBagWriter
+from gear_whine_ros.bag.tick_assembly import TickAssembler, ticks_batch
 from gear_whine_ros.errors import InputFileError, ParameterError
 from gear_whine_ros.ros import messages
+from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.parameters import declare_value
 from gear_whine_ros.ros.runtime import qos, run_node
 from gear_whine_ros.ros.taps import Taps
-from gear_whine_ros.ros.wire import SENSOR_TOPICS, stamp_of
+from gear_whine_ros.ros.wire import stamp_of
 from gear_whine_ros.topics import (
-    DRIVE_TORQUE,
-    ENCODER,
+    APPLIED_BLOCK,
     FXLMS_WEIGHTS,
-    MESH,
     RECORDER_PROGRESS,
     RIG_TIMING,
-    STEADY_TORQUE,
-    TOPICS,
-    TOPICS_BY_NAME,
+    RIPPLE_COEFFICIENTS,
+    RIPPLE_SAMPLES,
+    SENSOR_BLOCK,
     TORQUE_RIPPLE,
 )
+from gear_whine_ros.transport import (
+    APPLIED_COLUMNS,
+    COEFFICIENT_COLUMNS,
+    ORDER_ROWS,
+    RIPPLE_SAMPLE_COLUMNS,
+    SAMPLE_ROWS,
+    SENSOR_COLUMNS,
+)
 
-RECORDED = (*TOPICS, RIG_TIMING)
-# The topics whose latest common tick is the progress: the plant's and the PID's (the
-# FxLMS may be stopped mid-run, and the plant goes on without it).
-PROGRESS_TOPICS = (*SENSOR_TOPICS, DRIVE_TORQUE.name, STEADY_TORQUE.name)
+TAKEN = (SENSOR_BLOCK, APPLIED_BLOCK, FXLMS_WEIGHTS, RIG_TIMING, TORQUE_RIPPLE,
+         RIPPLE_COEFFICIENTS, RIPPLE_SAMPLES)
+COMMANDS = (TORQUE_RIPPLE.name, RIPPLE_COEFFICIENTS.name, RIPPLE_SAMPLES.name)
 PROGRESS_EVERY = 0.01  # [s] wall clock between progress messages, at most
 POLL = 0.001  # [s] wait when nothing has arrived
-RIPPLES_KEPT = 1000  # recent ripples' (publish time, stamp), to stamp the weights
+COMMANDS_KEPT = 1000  # recent FxLMS commands' (publish time, stamp), to stamp the weights
 QUIET = 0.3  # [s] without a message before a stopping recorder closes the bag
 DRAIN_LIMIT = 5.0  # [s] longest a stopping recorder keeps taking messages
+HOLD = 0.2  # [s of simulated time] ticks wait this long for their weights
+WRITE_EVERY = 0.1  # [s of simulated time] ticks gathered before a write
 
 
 class RecorderNode(Node):
-    """Raw subscriptions to the rig topics into one bag."""
+    """Block and weight messages in, the per-sample bag out."""
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("recorder_node", **kwargs)
@@ -74,77 +88,117 @@ class RecorderNode(Node):
                 and self.chunk_period > 0.0):
             raise ParameterError(f"parameter 'chunk_period' = {self.chunk_period!r} must be a "
                                  "finite number of seconds > 0")
-        specs = {spec.name: spec for spec in RECORDED}
-        self.writer = RawBagWriter(output, tuple(specs.values()))
+        self.writer = RigBagWriter(output, extra_topics=(RIG_TIMING,))
+        self.assembler = TickAssembler(hold_ns=round(HOLD * 1e9))
+        self.sensor_wire = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
+        self.applied_wire = BlockWire(SAMPLE_ROWS, APPLIED_COLUMNS)
+        self.command_wires = {RIPPLE_COEFFICIENTS.name: BlockWire(ORDER_ROWS,
+                                                                  COEFFICIENT_COLUMNS),
+                              RIPPLE_SAMPLES.name: BlockWire(SAMPLE_ROWS,
+                                                             RIPPLE_SAMPLE_COLUMNS)}
         self.chunk_closed_at = time.monotonic()
-        self.last: dict[str, int] = {}
-        self.encoder_stamps = array("q")
-        self.mesh_count = 0
-        self.mesh_pending: deque[bytes] = deque()
-        self.ripples: deque[tuple[int, int]] = deque(maxlen=RIPPLES_KEPT)  # (sent, stamp)
+        self.commands: deque[tuple[int, int]] = deque(maxlen=COMMANDS_KEPT)  # (sent, stamp)
+        self.latest_stamp = 0
+        self.timing: deque[tuple[int, bytes]] = deque()  # written once their tick is
+        self.malformed: dict[str, int] = {}
         self.progress_pub = self.create_publisher(Int64, RECORDER_PROGRESS.name,
                                                   qos(RECORDER_PROGRESS))
         self.progress = -1
         self.progress_sent_at = 0.0
-        # The loop takes the recorded messages itself, all that have arrived, every POLL s.
+        # The loop takes the messages itself, all that have arrived, every POLL s.
         self.taps = Taps(self, "recorder_node_taps",
                          {spec.name: (messages.message_class(spec.msgtype), qos(spec))
-                          for spec in specs.values()})
+                          for spec in TAKEN})
+
+    # ---------------------------------------------------------------- messages
+    def on_message(self, topic: str, data: bytes, sent_ns: int = 0) -> None:
+        if topic == SENSOR_BLOCK.name:
+            rows = self.sensor_wire.decode(data)
+            if rows is not None and rows.shape[1] == len(SENSOR_COLUMNS):
+                stamps = np.round(rows[:, 0] * 1e9).astype(np.int64)
+                self.assembler.add_sensors(stamps, rows[:, 1:])
+                self.latest_stamp = max(self.latest_stamp, int(stamps[-1]))
+                return
+        elif topic == APPLIED_BLOCK.name:
+            rows = self.applied_wire.decode(data)
+            if rows is not None:
+                self.assembler.add_applied(np.round(rows[:, 0] * 1e9).astype(np.int64),
+                                           rows[:, 1:])
+                return
+        elif topic == FXLMS_WEIGHTS.name:
+            if self.on_weights(data, sent_ns):
+                return
+        elif topic == RIG_TIMING.name:
+            self.timing.append((self.latest_stamp, data))
+            return
+        elif topic in COMMANDS:
+            stamp = self.command_stamp(topic, data)
+            if stamp is not None:
+                self.commands.append((sent_ns, stamp))
+                return
+        self.malformed[topic] = self.malformed.get(topic, 0) + 1
+        if self.malformed[topic] == 1:
+            self.get_logger().warning(f"{topic}: a malformed message not recorded "
+                                      "(reported once)")
+
+    def command_stamp(self, topic: str, data: bytes) -> int | None:
+        """The tick an FxLMS command answers (its first time column, or its stamp)."""
+        if topic == TORQUE_RIPPLE.name:
+            return stamp_of(data)
+        rows = self.command_wires[topic].decode(data)
+        return None if rows is None else round(float(rows[0, 0]) * 1e9)
+
+    def on_weights(self, data: bytes, sent_ns: int) -> bool:
+        """A /fxlms/weights message: its columns (learnt from the first), its stamp."""
+        try:
+            named = messages.read_labelled(deserialize_message(data, Float64MultiArray))
+        except Exception:  # any decoding failure: a malformed message
+            named = None
+        if named is None:
+            return False
+        fields = tuple(named)
+        if self.writer.weight_fields is None:
+            self.writer.set_weight_fields(fields)
+            self.assembler.expect_weights(len(fields))
+        elif fields != self.writer.weight_fields:
+            return False
+        self.assembler.add_weights(self.weights_stamp(sent_ns), np.array(list(named.values())))
+        return True
 
     def weights_stamp(self, sent_ns: int) -> int:
-        """The stamp of the ripple its node published last before these weights."""
-        self.take_topic(TORQUE_RIPPLE.name)
-        for ripple_sent, stamp in reversed(self.ripples):
-            if ripple_sent <= sent_ns:
+        """The stamp of the command its node published last before these weights."""
+        for name in COMMANDS:
+            self.take_topic(name)
+        for sent, stamp in reversed(self.commands):
+            if sent <= sent_ns:
                 return stamp
-        return self.last.get(TORQUE_RIPPLE.name, 0)
+        return self.commands[-1][1] if self.commands else 0
 
-    def on_message(self, topic: str, data: bytes, sent_ns: int = 0) -> None:
-        if topic == MESH.name:  # one per tick, like the encoder: the i-th has its stamp
-            self.mesh_pending.append(data)
-            self.write_mesh()
-            return
-        if topic == FXLMS_WEIGHTS.name:
-            stamp = self.weights_stamp(sent_ns)
-        elif TOPICS_BY_NAME.get(topic, RIG_TIMING).frame_id is None:
-            stamp = self.last.get(ENCODER.name, 0)
-        else:
-            stamp = stamp_of(data)
-            if stamp is None:
-                return  # cannot be a message of this type: not recorded
-        self.writer.write(topic, stamp, data)
-        self.last[topic] = stamp
-        if topic == ENCODER.name:
-            self.encoder_stamps.append(stamp)
-            self.write_mesh()
-        elif topic == TORQUE_RIPPLE.name:
-            self.ripples.append((sent_ns, stamp))
+    # ---------------------------------------------------------------- writing
+    def write(self, flush: bool = False) -> None:
+        """Write the complete ticks (all with `flush`), then the timing they precede."""
+        ticks = self.assembler.take(flush)
+        if len(ticks):
+            self.writer.write(ticks_batch(ticks, with_weights=len(ticks.weights_stamps) > 0))
+        while self.timing and (flush or self.timing[0][0] <= self.assembler.written):
+            stamp, data = self.timing.popleft()
+            self.writer.write_raw(RIG_TIMING.name, max(stamp, 0), data)
 
-    def write_mesh(self, flush: bool = False) -> None:
-        """Write the /rig/mesh messages whose encoder message (their stamp) is here.
-
-        A mesh message can be taken before its tick's encoder message (the topics are
-        polled in turn); it waits for it. `flush`: the end, the rest get the last stamp.
-        """
-        while self.mesh_pending and (flush or self.mesh_count < len(self.encoder_stamps)):
-            i = self.mesh_count
-            stamp = (self.encoder_stamps[i] if i < len(self.encoder_stamps)
-                     else self.last.get(ENCODER.name, 0))
-            self.writer.write(MESH.name, stamp, self.mesh_pending.popleft())
-            self.mesh_count += 1
-            self.last[MESH.name] = stamp
+    def ready(self) -> bool:
+        """Enough ticks beyond the hold for a write."""
+        beyond = self.assembler.complete - self.assembler.written - self.assembler.hold_ns
+        return beyond >= WRITE_EVERY * 1e9
 
     def update_progress(self) -> None:
-        """Publish the latest tick held on every progress topic seen, when it moved."""
-        seen = [self.last[t] for t in PROGRESS_TOPICS if t in self.last]
-        progress = min(seen) if seen else -1
+        """Publish the latest tick held on both block streams, when it moved."""
+        progress = self.assembler.complete
         now = time.monotonic()
         if progress != self.progress and now - self.progress_sent_at >= PROGRESS_EVERY:
             self.progress, self.progress_sent_at = progress, now
             self.progress_pub.publish(Int64(data=progress))
 
     def take(self) -> int:
-        """Record every message that has arrived on the recorded topics; how many."""
+        """Record every message that has arrived on the taken topics; how many."""
         return sum(self.take_topic(name) for name in self.taps.subscriptions)
 
     def take_topic(self, name: str) -> int:
@@ -159,11 +213,14 @@ class RecorderNode(Node):
             while not stopped():
                 if self.take():
                     self.update_progress()
+                    if self.ready():
+                        self.write()
                     continue
                 # Nothing waiting: the time to close a chunk (compressing it takes ms,
                 # and messages arriving meanwhile queue in DDS, which drops beyond its
                 # buffers and resends only after a heartbeat).
                 if time.monotonic() - self.chunk_closed_at >= self.chunk_period:
+                    self.write()
                     self.writer.close_chunk()
                     self.chunk_closed_at = time.monotonic()
                 spin(POLL)  # this node's own events (parameters, clock), or a short wait
@@ -183,14 +240,19 @@ class RecorderNode(Node):
         while time.monotonic() - last_count_at < QUIET and time.monotonic() - start < DRAIN_LIMIT:
             if self.take():
                 last_count_at = time.monotonic()
+                self.update_progress()
             else:
                 spin(POLL)
-        self.write_mesh(flush=True)
+        self.write(flush=True)
         self.writer.close()
+        a = self.assembler
         counts = {t: n for t, n in self.writer.counts.items() if n}
+        lost = {"ticks without applied torques": a.lost_applied,
+                "ticks without samples": a.lost_sensors, "late weights": a.lost_weights}
         print(f"recorder_node: {sum(counts.values())} messages on {len(counts)} topics in "
-              f"{self.writer.path}: " + ", ".join(f"{t} {n}" for t, n in counts.items()),
-              flush=True)
+              f"{self.writer.path}: " + ", ".join(f"{t} {n}" for t, n in counts.items())
+              + "; lost: " + (", ".join(f"{n} {what}" for what, n in lost.items() if n)
+                              or "none"), flush=True)
 
     def destroy_node(self) -> None:
         self.writer.close()  # also on an error: what was recorded stays readable

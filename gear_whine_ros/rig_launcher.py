@@ -73,16 +73,20 @@ class RigRun:
 
 
 def _overrides(out: Path, mode: str, duration: float, rate: float | None,
-               foxglove: int | None = None) -> dict:
+               foxglove: int | None = None, transport: str | None = None,
+               block_size: int | None = None) -> dict:
     plant = {"mode": mode, "duration": float(duration),
              "summary_file": str((out / "plant_summary.json").resolve())}
     sections = {"plant_node": plant,
                 "recorder_node": {"output": str((out / "bag").resolve())}}
     if foxglove is not None:
         sections["foxglove_node"] = {"port": int(foxglove)}
-    if rate is not None:  # a node's own section wins over rig.yaml's wildcard
-        for name in ("plant_node", "pid_node", "fxlms_node"):
-            sections.setdefault(name, {})["sensor_rate"] = float(rate)
+    shared = {"sensor_rate": None if rate is None else float(rate), "transport": transport,
+              "block_size": block_size}
+    for key, value in shared.items():  # a node's own section wins over rig.yaml's wildcard
+        if value is not None:
+            for name in ("plant_node", "pid_node", "fxlms_node"):
+                sections.setdefault(name, {})[key] = value
     return {name: {"ros__parameters": values} for name, values in sections.items()}
 
 
@@ -154,7 +158,8 @@ def _environment(domain_id: int | None) -> dict[str, str]:
 
 def prepare(controller: str, duration: float, out: Path, mode: str = "lockstep",
             rate: float | None = None, params: Path | None = None,
-            foxglove: int | None = None) -> tuple[list[Path], GraphSetup]:
+            foxglove: int | None = None, transport: str | None = None,
+            block_size: int | None = None) -> tuple[list[Path], GraphSetup]:
     """Check everything and write overrides.yaml; nothing is started yet.
 
     foxglove: the live view's port (None: no live view); one in use is refused here,
@@ -174,7 +179,7 @@ def prepare(controller: str, duration: float, out: Path, mode: str = "lockstep",
     files = list(parameter_files(controller))
     if params is not None:
         files.append(Path(params))
-    overrides = _overrides(out, mode, duration, rate, foxglove)
+    overrides = _overrides(out, mode, duration, rate, foxglove, transport, block_size)
     out.mkdir()
     (out / "logs").mkdir()
     override_file = out / "overrides.yaml"
@@ -194,13 +199,16 @@ def prepare(controller: str, duration: float, out: Path, mode: str = "lockstep",
 def run_rig(controller: str, duration: float, out: Path, mode: str = "lockstep",
             rate: float | None = None, params: Path | None = None,
             domain_id: int | None = None, echo: bool = True,
-            foxglove: int | None = None) -> RigRun:
+            foxglove: int | None = None, transport: str | None = None,
+            block_size: int | None = None) -> RigRun:
     """Start the graph, wait for the plant to finish, stop the rest; see the module doc.
 
     foxglove: a port to run the live view (foxglove_node) on as well; None: without.
+    transport, block_size: None keeps the parameter files' (transport.py).
     """
     out = Path(out)
-    files, setup = prepare(controller, duration, out, mode, rate, params, foxglove)
+    files, setup = prepare(controller, duration, out, mode, rate, params, foxglove,
+                           transport, block_size)
     env = _environment(domain_id)
     run = RigRun(out, controller, setup)
     slowest = SLOWEST_LOCKSTEP if mode == "lockstep" else 0.5

@@ -1,8 +1,9 @@
 """What `gear-whine rig` prints after a run: completeness of the bag and the analysis.
 
-Completeness: the plant's summary says how many ticks it ran; every per-tick topic a
-running node publishes must hold exactly that many messages (lock-step and real time
-alike: the recorder confirms every tick before the plant exits).
+Completeness: the plant's summary says how many ticks it ran; every per-tick topic of
+the bag must hold exactly that many messages (every transport and timing mode alike:
+the recorder writes them from the plant's blocks and confirms every tick before the
+plant exits).
 
 Analysis: the usual order table over the end of the run and, with a controller, the
 change at the mesh orders between a window before it switched on and the end.
@@ -18,7 +19,7 @@ import numpy as np
 from gear_whine_ros import analysis
 from gear_whine_ros.bag.rig_bag import read_rig_bag
 from gear_whine_ros.rig_launcher import RigRun
-from gear_whine_ros.topics import TICK_TOPICS, TORQUE_RIPPLE
+from gear_whine_ros.topics import TICK_TOPICS
 
 BASELINE_SPAN = 0.3  # [s] before the controller switches on
 SETTLE = 0.25  # [s] after it: the order weights' time constant 2 / kappa is 0.1 s
@@ -37,9 +38,8 @@ class RigFindings:
 def completeness(run: RigRun, data: dict) -> tuple[int, dict[str, int], dict[str, int]]:
     ticks = int(run.summary.get("ticks", 0))
     counts = {t: len(v["time_ns"]) for t, v in data.items()}
-    expected = [t.name for t in TICK_TOPICS
-                if run.controller != "none" or t.name != TORQUE_RIPPLE.name]
-    missing = {t: ticks - counts.get(t, 0) for t in expected if counts.get(t, 0) != ticks}
+    missing = {t.name: ticks - counts.get(t.name, 0) for t in TICK_TOPICS
+               if counts.get(t.name, 0) != ticks}
     return ticks, counts, missing
 
 
@@ -76,7 +76,10 @@ def findings(run: RigRun) -> RigFindings:
 
 def format_findings(run: RigRun, f: RigFindings) -> str:
     s = run.summary
-    lines = [f"rig: controller {run.controller}, {s.get('mode', '?')}, {f.ticks} ticks = "
+    transport = (f"blocks of {s.get('block_size')}" if s.get("transport") == "blocks"
+                 else s.get("transport", "?"))
+    lines = [f"rig: controller {run.controller}, {s.get('mode', '?')}, {transport}, "
+             f"{f.ticks} ticks = "
              f"{s.get('simulated_s', math.nan):.4f} s simulated in {s.get('wall_s', math.nan):.2f}"
              f" s ({s.get('real_time_factor', math.nan):.3f}x real time)"]
     total = sum(f.counts.values())
@@ -88,11 +91,12 @@ def format_findings(run: RigRun, f: RigFindings) -> str:
                      f"{f.ticks} ticks")
     timing = s.get("timing")
     if timing:
-        lines.append(f"realtime: {timing['deadline_misses']:.0f} deadline misses of "
-                     f"{timing['ticks']:.0f} ({100 * timing['miss_fraction']:.3f} %), jitter "
+        lines.append(f"realtime: {timing['deadline_misses']:.0f} late blocks of "
+                     f"{timing['blocks']:.0f} ({100 * timing['miss_fraction']:.3f} %), jitter "
                      f"p99 {timing['jitter_p99_us']:.0f} us, command age p50/p99 "
-                     f"{timing['command_age_p50_ticks']:.1f}/"
-                     f"{timing['command_age_p99_ticks']:.1f} ticks, latency p50/p99 "
+                     f"{timing['command_age_p50_blocks']:.1f}/"
+                     f"{timing['command_age_p99_blocks']:.1f} blocks "
+                     f"({timing['late_commands']:.0f} late), latency p50/p99 "
                      f"{timing['latency_p50_us']:.0f}/{timing['latency_p99_us']:.0f} us")
     lines.append(f.result.table())
     if f.attenuation_db is not None and f.windows is not None:

@@ -307,3 +307,49 @@ RECORDER_PROGRESS = TopicSpec(
     per_tick=False,
 )
 GRAPH_TOPICS: tuple[TopicSpec, ...] = (RIG_TIMING, RECORDER_PROGRESS)
+
+
+# How samples and commands travel between the plant and its controllers (transport.py
+# holds the layouts): not part of a recording's data, which holds the per-sample topics
+# above, one message per sample, whatever the transport.
+SENSOR_BLOCK = TopicSpec(
+    "/rig/sensor_block",
+    "std_msgs/msg/Float64MultiArray",
+    None,
+    "the plant's samples, block_size rows: time, the sensors and the mesh ground truth "
+    "(transport.SENSOR_COLUMNS)",
+    per_tick=False,
+)
+APPLIED_BLOCK = TopicSpec(
+    "/drive/applied_block",
+    "std_msgs/msg/Float64MultiArray",
+    None,
+    "what the motor applied from each row's time on: time, steady_torque, torque_ripple, "
+    "drive_torque [N m], one row per sample",
+    per_tick=False,
+)
+RIPPLE_COEFFICIENTS = TopicSpec(
+    "/drive/ripple_coefficients",
+    "std_msgs/msg/Float64MultiArray",
+    None,
+    "blocks: the FxLMS's harmonic coefficients, one row per order: time (in force from), "
+    "phase_joint, phase_teeth, limit [N m], gain, order, w_cos, w_sin [N m]",
+    per_tick=False,
+)
+RIPPLE_SAMPLES = TopicSpec(
+    "/drive/ripple_samples",
+    "std_msgs/msg/Float64MultiArray",
+    None,
+    "blocks, a drive over CAN: the torque ripple the drive applies, each row held from "
+    "its time on: time, torque_ripple [N m]",
+    per_tick=False,
+)
+TRANSPORT_TOPICS: tuple[TopicSpec, ...] = (SENSOR_BLOCK, APPLIED_BLOCK, RIPPLE_COEFFICIENTS,
+                                           RIPPLE_SAMPLES)
+
+
+def transport_topics_markdown_table() -> str:
+    """Return the README's table of the transport topics (markdown)."""
+    rows = [(f"`{t.name}`", f"`{t.msgtype}`", _qos_text(t.qos), t.content)
+            for t in TRANSPORT_TOPICS]
+    return _table(("topic", "type", "QoS", "content"), rows)

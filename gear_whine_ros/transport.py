@@ -43,7 +43,6 @@ round(time * 1e9), as the plant computes its stamps.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -52,6 +51,7 @@ import numpy as np
 
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics import kernel as kn
+from gear_whine_ros.physics.motor import HarmonicRipple, HeldRipple
 from gear_whine_ros.physics.parameters import _check, _coerce, _spec
 from gear_whine_ros.topics import JOINT_NAMES, MESH_FIELDS
 
@@ -140,91 +140,62 @@ def weights_due(first_tick: int, last_tick: int, every: int = WEIGHT_DECIMATION)
     return last_tick // every > (first_tick - 1) // every
 
 
-@dataclass(frozen=True)
-class HarmonicCommand:
-    """Harmonic coefficients of the torque ripple (see the module docstring)."""
-
-    time: float  # [s] they hold from (the last sample of the block they answer)
-    orders: np.ndarray  # int64, the mesh orders h
-    weights: np.ndarray  # (w_cos,1, w_sin,1, w_cos,2, ...) [N m]
-    joint: int = 1  # JOINT_NAMES index of the phase reference: the gear
-    teeth: float = 1.0  # phi = teeth * angle of the joint
-    gain: float = 1.0  # scale of the whole ripple in [0, 1] (the controller's fades)
-    limit: float = math.inf  # [N m] |u| at most
-
-    @property
-    def stamp(self) -> int:
-        return stamp_ns(self.time)
-
-    def rows(self) -> np.ndarray:
-        """The message's data as rows (COEFFICIENT_COLUMNS)."""
-        n = len(self.orders)
-        out = np.empty((n, len(COEFFICIENT_COLUMNS)))
-        out[:, 0] = self.time
-        out[:, 1] = self.joint
-        out[:, 2] = self.teeth
-        out[:, 3] = self.limit
-        out[:, 4] = self.gain
-        out[:, 5] = self.orders
-        out[:, 6] = self.weights[0::2]
-        out[:, 7] = self.weights[1::2]
-        return out
-
-    @classmethod
-    def from_rows(cls, rows: np.ndarray) -> HarmonicCommand:
-        """Read and check a message's rows; ValueError says what is wrong."""
-        rows = np.asarray(rows, dtype=float)
-        if rows.ndim != 2 or rows.shape[1] != len(COEFFICIENT_COLUMNS) or len(rows) == 0:
-            raise ValueError(f"need (orders, {len(COEFFICIENT_COLUMNS)}) rows, got "
-                             f"{rows.shape}")
-        if not np.all(np.isfinite(rows[:, [0, 1, 2, 4, 5, 6, 7]])):
-            raise ValueError("non-finite value")
-        if np.any(rows[:, :5] != rows[0, :5]):
-            raise ValueError("time, phase_joint, phase_teeth, limit, gain differ between rows")
-        time, joint, teeth, limit, gain = rows[0, :5]
-        orders = rows[:, 5]
-        if joint not in range(len(JOINT_NAMES)):
-            raise ValueError(f"phase_joint {joint:g} is not a joint index 0-"
-                             f"{len(JOINT_NAMES) - 1}")
-        if not (teeth.is_integer() and 1 <= teeth <= MAX_TEETH):
-            raise ValueError(f"phase_teeth {teeth:g} is not a tooth count 1-{MAX_TEETH}")
-        if not (limit > 0 and time >= 0 and 0.0 <= gain <= 1.0):
-            raise ValueError("need limit > 0, time >= 0 and gain in [0, 1]")
-        if not (np.all(orders == np.round(orders)) and np.all((orders >= 1)
-                & (orders <= MAX_ORDER)) and len(set(orders)) == len(orders)):
-            raise ValueError(f"orders must be distinct integers 1-{MAX_ORDER}")
-        weights = np.empty(2 * len(rows))
-        weights[0::2], weights[1::2] = rows[:, 6], rows[:, 7]
-        return cls(float(time), orders.astype(np.int64), weights, int(joint), float(teeth),
-                   float(gain), float(limit))
+def coefficient_rows(ripple: HarmonicRipple) -> np.ndarray:
+    """A /drive/ripple_coefficients message's data as rows (COEFFICIENT_COLUMNS)."""
+    out = np.empty((len(ripple.orders), len(COEFFICIENT_COLUMNS)))
+    out[:, :5] = (ripple.time, ripple.joint, ripple.teeth, ripple.limit, ripple.gain)
+    out[:, 5] = ripple.orders
+    out[:, 6] = ripple.weights[0::2]
+    out[:, 7] = ripple.weights[1::2]
+    return out
 
 
-@dataclass(frozen=True)
-class HeldRipple:
-    """Torque ripple samples [N m], each held from its time [s] until the next."""
+def harmonic_from_rows(rows: np.ndarray) -> HarmonicRipple:
+    """Read and check a /drive/ripple_coefficients message; ValueError says what is wrong."""
+    rows = np.asarray(rows, dtype=float)
+    if rows.ndim != 2 or rows.shape[1] != len(COEFFICIENT_COLUMNS) or len(rows) == 0:
+        raise ValueError(f"need (orders, {len(COEFFICIENT_COLUMNS)}) rows, got {rows.shape}")
+    if not np.all(np.isfinite(rows)):
+        raise ValueError("non-finite value")
+    if np.any(rows[:, :5] != rows[0, :5]):
+        raise ValueError("time, phase_joint, phase_teeth, limit, gain differ between rows")
+    time, joint, teeth, limit, gain = (float(v) for v in rows[0, :5])
+    orders = rows[:, 5]
+    if joint not in range(len(JOINT_NAMES)):
+        raise ValueError(f"phase_joint {joint:g} is not a joint index 0-{len(JOINT_NAMES) - 1}")
+    if not (teeth.is_integer() and 1 <= teeth <= MAX_TEETH):
+        raise ValueError(f"phase_teeth {teeth:g} is not a tooth count 1-{MAX_TEETH}")
+    if not (limit > 0 and time >= 0 and 0.0 <= gain <= 1.0):
+        raise ValueError("need limit > 0, time >= 0 and gain in [0, 1]")
+    if not (np.all(orders == np.round(orders)) and np.all((orders >= 1) & (orders <= MAX_ORDER))
+            and len(set(orders.tolist())) == len(orders)):
+        raise ValueError(f"orders must be distinct integers 1-{MAX_ORDER}")
+    weights = np.empty(2 * len(rows))
+    weights[0::2], weights[1::2] = rows[:, 6], rows[:, 7]
+    return HarmonicRipple(time, orders.astype(np.int64), weights, int(joint), teeth, gain,
+                          limit)
 
-    time: np.ndarray
-    torque: np.ndarray
 
-    @property
-    def stamp(self) -> int:
-        """The stamp of the block it answers: its first row's time."""
-        return stamp_ns(float(self.time[0]))
+def held_rows(ripple: HeldRipple) -> np.ndarray:
+    """A /drive/ripple_samples message's data as rows (RIPPLE_SAMPLE_COLUMNS)."""
+    return np.column_stack([ripple.time, ripple.torque])
 
-    def rows(self) -> np.ndarray:
-        return np.column_stack([self.time, self.torque])
 
-    @classmethod
-    def from_rows(cls, rows: np.ndarray) -> HeldRipple:
-        rows = np.asarray(rows, dtype=float)
-        if rows.ndim != 2 or rows.shape[1] != len(RIPPLE_SAMPLE_COLUMNS) or len(rows) == 0:
-            raise ValueError(f"need (samples, {len(RIPPLE_SAMPLE_COLUMNS)}) rows, got "
-                             f"{rows.shape}")
-        if not np.all(np.isfinite(rows)):
-            raise ValueError("non-finite value")
-        if np.any(np.diff(rows[:, 0]) <= 0) or rows[0, 0] < 0:
-            raise ValueError("times must be >= 0 and increase")
-        return cls(rows[:, 0].copy(), rows[:, 1].copy())
+def held_from_rows(rows: np.ndarray) -> HeldRipple:
+    """Read and check a /drive/ripple_samples message; ValueError says what is wrong."""
+    rows = np.asarray(rows, dtype=float)
+    if rows.ndim != 2 or rows.shape[1] != len(RIPPLE_SAMPLE_COLUMNS) or len(rows) == 0:
+        raise ValueError(f"need (samples, {len(RIPPLE_SAMPLE_COLUMNS)}) rows, got {rows.shape}")
+    if not np.all(np.isfinite(rows)):
+        raise ValueError("non-finite value")
+    if np.any(np.diff(rows[:, 0]) <= 0) or rows[0, 0] < 0:
+        raise ValueError("times must be >= 0 and increase")
+    return HeldRipple(rows[:, 0].copy(), rows[:, 1].copy())
+
+
+def held_stamp(ripple: HeldRipple) -> int:
+    """The stamp of the block a ripple-samples message answers: its first row's time."""
+    return stamp_ns(float(ripple.time[0]))
 
 
 def sensor_rows(times: Sequence[float] | np.ndarray, rows: np.ndarray) -> np.ndarray:

@@ -37,7 +37,8 @@ def test_stale_ripple_fades_to_zero_and_steady_is_held() -> None:
     c.offer("ripple", T, 1.0)
     assert c.apply(T) == pytest.approx(32.0)
     totals = [c.apply(k * T) for k in range(7, 13)]  # older than 5 ticks: stale
-    assert totals == pytest.approx([31.75, 31.5, 31.25, 31.0, 31.0, 31.0])
+    # From the full value down over fade_ticks applies: no step when it turns stale.
+    assert totals == pytest.approx([32.0, 31.75, 31.5, 31.25, 31.0, 31.0])
     said = c.take_messages()
     assert any("steady: no command" in m and "holding" in m for m in said)
     assert any("ripple: no command" in m and "fades to zero" in m for m in said)

@@ -14,6 +14,7 @@ of a topic share the first message's layout they are decoded at once with
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import shutil
 import struct
@@ -616,7 +617,10 @@ class RigBagWriter:
     mesh_fields : Sequence[str]
         Column names of `TickBatch.mesh` (label of /rig/mesh).
     weight_fields : Sequence[str] | None
-        Column names of `TickBatch.weights`; None: no /fxlms/weights topic.
+        Column names of `TickBatch.weights`; None: no /fxlms/weights topic (until
+        `set_weight_fields`).
+    extra_topics : Sequence[TopicSpec]
+        Topics written as serialized messages (`write_raw`), e.g. the graph's timing.
 
     Use as a context manager: the bag is closed and finalised (index, summary,
     metadata.yaml) when the block ends, also when it ends with an exception, so
@@ -628,44 +632,72 @@ class RigBagWriter:
         path: str | Path,
         mesh_fields: Sequence[str] = MESH_FIELDS,
         weight_fields: Sequence[str] | None = None,
+        extra_topics: Sequence[TopicSpec] = (),
     ) -> None:
         self.path = Path(path)
         self.mesh_fields = tuple(mesh_fields)
-        self.weight_fields = None if weight_fields is None else tuple(weight_fields)
-        templates = {spec.name: topic_template(spec, self.mesh_fields) for spec in TICK_TOPICS}
-        if self.weight_fields is not None:
-            templates[FXLMS_WEIGHTS.name] = topic_template(FXLMS_WEIGHTS, self.weight_fields)
+        self.weight_fields: tuple[str, ...] | None = None
         self._writer = open_bag(self.path)
-
         self._channels: dict[str, _Channel] = {}
         base = 0
-        for spec in (*TICK_TOPICS, FXLMS_WEIGHTS):
-            if spec.name not in templates:
-                continue
-            conn = self._writer.add_connection(
-                spec.name,
-                spec.msgtype,
-                typestore=TYPESTORE,
-                offered_qos_profiles=[rosbags_qos(spec.qos)],
-            )
-            record = _record_template(conn.id, templates[spec.name])
-            self._channels[spec.name] = _Channel(spec, conn, templates[spec.name], base, record)
-            base += len(record) if spec.per_tick else 0
+        for spec in TICK_TOPICS:
+            channel = self._add_channel(spec, topic_template(spec, self.mesh_fields), base)
+            base += len(channel.record)
         self._tick_channels = [self._channels[s.name] for s in TICK_TOPICS]
+        if weight_fields is not None:
+            self.set_weight_fields(weight_fields)
+        self._extra: dict[str, int] = {}
+        for spec in extra_topics:
+            conn = self._writer.add_connection(spec.name, spec.msgtype, typestore=TYPESTORE,
+                                               offered_qos_profiles=[rosbags_qos(spec.qos)])
+            self._extra[spec.name] = conn.id
         records = b"".join(c.record for c in self._tick_channels)
         self._tick_template = np.frombuffer(records, np.uint8)
         self._tick_dtypes = [
             _record_dtype(c.template, c.base, len(records)) for c in self._tick_channels
         ]
         self._buffer = np.empty((0, len(records)), dtype=np.uint8)
-        self._sequence: dict[str, int] = dict.fromkeys(self._channels, 0)
+        self._sequence: dict[str, int] = dict.fromkeys((*self._channels, *self._extra), 0)
         self._last_time = 0
         self._closed = False
+
+    def _add_channel(self, spec: TopicSpec, template: CdrTemplate, base: int = 0) -> _Channel:
+        conn = self._writer.add_connection(spec.name, spec.msgtype, typestore=TYPESTORE,
+                                           offered_qos_profiles=[rosbags_qos(spec.qos)])
+        channel = _Channel(spec, conn, template, base, _record_template(conn.id, template))
+        self._channels[spec.name] = channel
+        return channel
+
+    def set_weight_fields(self, fields: Sequence[str]) -> None:
+        """Add /fxlms/weights with these column names (also after ticks were written: a
+        recorder learns them from the first weights message)."""
+        fields = tuple(fields)
+        if self.weight_fields is not None:
+            if fields != self.weight_fields:
+                raise ValueError(f"weight fields {fields} differ from the bag's "
+                                 f"{self.weight_fields}")
+            return
+        self.weight_fields = fields
+        self._add_channel(FXLMS_WEIGHTS, topic_template(FXLMS_WEIGHTS, fields))
+        if hasattr(self, "_sequence"):
+            self._sequence[FXLMS_WEIGHTS.name] = 0
+
+    def write_raw(self, topic: str, log_time_ns: int, data: bytes) -> None:
+        """One serialized message of an extra topic (at or after the ticks written)."""
+        if self._closed:
+            raise ValueError(f"bag {self.path} is closed")
+        cid = self._extra[topic]
+        self._sequence[topic] += 1
+        header = MESSAGE_HEADER.pack(0x05, MESSAGE_HEADER.size - 9 + len(data), cid,
+                                      self._sequence[topic] % 2**32, log_time_ns, log_time_ns)
+        self._writer.write_block(header + data, [(cid, np.array([log_time_ns], np.uint64),
+                                                  np.array([0], np.uint64))])
 
     @property
     def counts(self) -> dict[str, int]:
         """Messages written so far, per topic."""
-        return {name: self._writer.counts[c.connection.id] for name, c in self._channels.items()}
+        ids = {name: c.connection.id for name, c in self._channels.items()} | self._extra
+        return {name: self._writer.counts[cid] for name, cid in ids.items()}
 
     def _check(self, batch: TickBatch) -> None:
         if self._closed:
@@ -761,6 +793,22 @@ class RigBagWriter:
         rec["data"] = batch.weights
         # A weight row goes right after the last tick at or before its time.
         return w_rows, w_time, np.searchsorted(batch.time_ns, w_time, side="right")
+
+    def close_chunk(self) -> None:
+        """Write what is buffered to disk as a complete chunk now (a recorder's timer): a
+        killed writer loses at most what came after the last closed chunk."""
+        storage = cast(_BulkMcapStorage, self._writer.storage)
+        if storage.pending_bytes:
+            storage.close_chunk()
+
+    def abort(self) -> None:
+        """After a write error (disk full): close the file as it is, without a summary;
+        the closed chunks on disk stay readable by `gear-whine bag repair`."""
+        if self._closed:
+            return
+        self._closed = True
+        with contextlib.suppress(OSError):  # the file is as complete as the disk let it be
+            cast(_BulkMcapStorage, self._writer.storage).bio.close()
 
     def close(self) -> None:
         """Finalise the bag (chunk, index, summary, metadata.yaml); safe to call twice."""

@@ -121,6 +121,13 @@ class TickAssembler:
     def add_applied(self, stamps: np.ndarray, applied: np.ndarray) -> None:
         self.applied.add(stamps, applied)
 
+    def expect_weights(self, n: int) -> None:
+        """Weights of n columns will come (a recorder learns n from the first message)."""
+        if self.n_weights not in (0, n):
+            raise ValueError(f"weights have {self.n_weights} columns, not {n}")
+        self.n_weights = n
+        self.weights.width = n
+
     def add_weights(self, stamp: int, weights: np.ndarray) -> None:
         if not self.n_weights:
             return

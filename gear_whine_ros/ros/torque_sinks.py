@@ -1,8 +1,10 @@
 """The fxlms_node's torque sinks: the emulated motor's topic, or a drive over CAN.
 
-A sink has `send(stamp_ns, torque)` (one controller command per tick) and `close()`
-(the drive ends at zero ripple). `make_sink` builds the one the node's `drive.*`
-parameters (drive.drive_options) ask for; the algorithm never changes, only this.
+A sink has `send(stamp_ns, torque)` (one controller command per tick, samples
+transport), `send_harmonic(ripple)` (the harmonic coefficients answering a block,
+blocks transport) and `close()` (the drive ends at zero ripple). `make_sink` builds
+the one the node's `drive.*` parameters (drive.drive_options) ask for; the algorithm
+never changes, only this.
 
 CAN drive, emulated (`drive.emulated_drive`): the drive's far side shares the
 in-process virtual bus; frames follow the ticks (every `frame_every`-th tick, the
@@ -22,6 +24,7 @@ from typing import Protocol
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
 
 from gear_whine_ros.drive.cia402 import EDS, Cia402Sink, EmulatedCia402
 from gear_whine_ros.drive.drive_options import DriveOptions
@@ -34,9 +37,18 @@ from gear_whine_ros.drive.odrive import (
     open_bus,
 )
 from gear_whine_ros.drive.ripple_guard import RippleGuard
+from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.physics.motor import HarmonicRipple
+from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.runtime import qos
 from gear_whine_ros.ros.wire import TickWire
-from gear_whine_ros.topics import TORQUE_RIPPLE
+from gear_whine_ros.topics import RIPPLE_COEFFICIENTS, TORQUE_RIPPLE
+from gear_whine_ros.transport import (
+    COEFFICIENT_COLUMNS,
+    ORDER_ROWS,
+    Transport,
+    coefficient_rows,
+)
 
 
 class TorqueSink(Protocol):
@@ -45,20 +57,32 @@ class TorqueSink(Protocol):
     def send(self, stamp_ns: int, torque: float) -> None:
         """One controller command [N m] for the tick stamped `stamp_ns`."""
 
+    def send_harmonic(self, ripple: HarmonicRipple) -> None:
+        """The coefficients answering a block, in force from `ripple.time` on."""
+
     def close(self) -> None:
         """Leave the drive at zero ripple (shutdown, crash)."""
 
 
 class TopicSink:
-    """The emulated motor's input: /drive/torque_ripple, stamped with the tick."""
+    """The emulated motor's input: /drive/torque_ripple stamped with the tick (samples),
+    or /drive/ripple_coefficients (blocks)."""
 
-    def __init__(self, node: Node) -> None:
-        self.publisher = node.create_publisher(WrenchStamped, TORQUE_RIPPLE.name,
-                                               qos(TORQUE_RIPPLE))
+    def __init__(self, node: Node, blocks: bool = False) -> None:
+        if blocks:
+            self.publisher = node.create_publisher(Float64MultiArray, RIPPLE_COEFFICIENTS.name,
+                                                   qos(RIPPLE_COEFFICIENTS))
+            self.coefficients = BlockWire(ORDER_ROWS, COEFFICIENT_COLUMNS)
+        else:
+            self.publisher = node.create_publisher(WrenchStamped, TORQUE_RIPPLE.name,
+                                                   qos(TORQUE_RIPPLE))
         self.wire = TickWire()
 
     def send(self, stamp_ns: int, torque: float) -> None:
         self.publisher.publish(self.wire.torque(TORQUE_RIPPLE.name, stamp_ns, torque))
+
+    def send_harmonic(self, ripple: HarmonicRipple) -> None:
+        self.publisher.publish(self.coefficients.encode(coefficient_rows(ripple)))
 
     def close(self) -> None:
         # Nothing to send: the emulated motor (the plant) fades a silent ripple out
@@ -163,8 +187,13 @@ class CanDriveSink:
                 bus.shutdown()
 
 
-def make_sink(node: Node, options: DriveOptions, tick_period: float) -> TorqueSink:
-    """The sink `options.sink` names."""
+def make_sink(node: Node, options: DriveOptions, tick_period: float,
+              transport: Transport | None = None) -> TorqueSink:
+    """The sink `options.sink` names, for the transport's commands."""
+    transport = transport or Transport()
     if options.sink == "topic":
-        return TopicSink(node)
+        return TopicSink(node, transport.blocks)
+    if transport.blocks:
+        raise ParameterError(f"drive.sink {options.sink!r} takes samples transport "
+                             "(transport:=samples)")
     return CanDriveSink(node, options, tick_period)

@@ -1,0 +1,100 @@
+"""The commands the plant node takes: the steady torque and the torque ripple.
+
+Two logical sources, whatever the transport: STEADY (the PID's /drive/steady_torque,
+a number) and RIPPLE: with samples transport the FxLMS's /drive/torque_ripple (a
+number per tick); with blocks its harmonic coefficients (/drive/ripple_coefficients, a
+physics.motor.HarmonicRipple) or the ripple a drive applies from its frames
+(/drive/ripple_samples, a HeldRipple). Each message is read from its serialized bytes
+and checked (transport.py's rules); a malformed one is counted and reported once by
+the node, never applied.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+
+from gear_whine_ros.ros.block_wire import BlockWire
+from gear_whine_ros.ros.runtime import qos
+from gear_whine_ros.ros.wire import MessageReader
+from gear_whine_ros.topics import (
+    RIPPLE_COEFFICIENTS,
+    RIPPLE_SAMPLES,
+    STEADY_TORQUE,
+    TORQUE_RIPPLE,
+)
+from gear_whine_ros.transport import (
+    COEFFICIENT_COLUMNS,
+    ORDER_ROWS,
+    RIPPLE_SAMPLE_COLUMNS,
+    SAMPLE_ROWS,
+    harmonic_from_rows,
+    held_from_rows,
+    held_stamp,
+    stamp_ns,
+)
+
+STEADY, RIPPLE = "steady", "ripple"
+
+
+class PlantInputs:
+    """Subscriptions to the command topics; each command goes to `offer(source, stamp,
+    value)`, each unreadable one to `invalid(topic, why)`."""
+
+    def __init__(self, node: Node, blocks: bool, offer: Callable[[str, int, Any], None],
+                 invalid: Callable[[str, str], None]) -> None:
+        self.offer = offer
+        self.invalid = invalid
+        self.torque = {spec.name: MessageReader(spec, ("wrench.torque.z",))
+                       for spec in (STEADY_TORQUE, TORQUE_RIPPLE)}
+        self.ripple_topics = ((RIPPLE_COEFFICIENTS.name, RIPPLE_SAMPLES.name) if blocks
+                              else (TORQUE_RIPPLE.name,))
+        node.create_subscription(WrenchStamped, STEADY_TORQUE.name,
+                                 lambda data: self._torque(STEADY_TORQUE.name, STEADY, data),
+                                 qos(STEADY_TORQUE), raw=True)
+        if not blocks:
+            node.create_subscription(WrenchStamped, TORQUE_RIPPLE.name,
+                                     lambda data: self._torque(TORQUE_RIPPLE.name, RIPPLE,
+                                                               data),
+                                     qos(TORQUE_RIPPLE), raw=True)
+            return
+        self.coefficients = BlockWire(ORDER_ROWS, COEFFICIENT_COLUMNS)
+        self.samples = BlockWire(SAMPLE_ROWS, RIPPLE_SAMPLE_COLUMNS)
+        node.create_subscription(Float64MultiArray, RIPPLE_COEFFICIENTS.name,
+                                 self._coefficients, qos(RIPPLE_COEFFICIENTS), raw=True)
+        node.create_subscription(Float64MultiArray, RIPPLE_SAMPLES.name, self._held,
+                                 qos(RIPPLE_SAMPLES), raw=True)
+
+    def _torque(self, topic: str, source: str, data: bytes) -> None:
+        read = self.torque[topic].read(data)
+        if read is None:
+            self.invalid(topic, "not a readable WrenchStamped of the rig")
+            return
+        stamp, (value,) = read
+        self.offer(source, stamp, value)
+
+    def _coefficients(self, data: bytes) -> None:
+        rows = self.coefficients.decode(data)
+        try:
+            if rows is None:
+                raise ValueError("not laid out as transport.COEFFICIENT_COLUMNS")
+            ripple = harmonic_from_rows(rows)
+        except ValueError as exc:
+            self.invalid(RIPPLE_COEFFICIENTS.name, str(exc))
+            return
+        self.offer(RIPPLE, stamp_ns(ripple.time), ripple)
+
+    def _held(self, data: bytes) -> None:
+        rows = self.samples.decode(data)
+        try:
+            if rows is None:
+                raise ValueError("not laid out as transport.RIPPLE_SAMPLE_COLUMNS")
+            ripple = held_from_rows(rows)
+        except ValueError as exc:
+            self.invalid(RIPPLE_SAMPLES.name, str(exc))
+            return
+        self.offer(RIPPLE, held_stamp(ripple), ripple)

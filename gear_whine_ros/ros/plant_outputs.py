@@ -1,0 +1,119 @@
+"""What the plant node publishes, and when (the node's loops say what; this says how).
+
+* The sensor and applied-torque blocks (/rig/sensor_block, /drive/applied_block): in
+  blocks transport the controllers' input and the recorder's; with samples transport
+  the recorder's only, gathered over block_size ticks, so the recorder takes two
+  messages per block whatever the transport.
+* The per-sample topics (topics.SENSOR_TOPICS and /drive/torque): every tick with
+  samples transport, at the monitor rate (a block's last sample) with blocks; each only
+  while somebody subscribes to it (the count is refreshed every REFRESH s), so an
+  unwatched topic costs nothing. The bag holds every sample either way.
+* /clock, every `clock_every` ticks of simulated time.
+
+Everything goes out as serialized bytes (ros.wire, ros.block_wire): microseconds each.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray
+
+from gear_whine_ros.ros import messages
+from gear_whine_ros.ros.block_wire import BlockWire
+from gear_whine_ros.ros.runtime import qos
+from gear_whine_ros.ros.wire import SENSOR_TOPICS, TickWire
+from gear_whine_ros.topics import APPLIED_BLOCK, DRIVE_TORQUE, SENSOR_BLOCK, TOPICS_BY_NAME
+from gear_whine_ros.transport import APPLIED_COLUMNS, SAMPLE_ROWS, SENSOR_COLUMNS
+
+REFRESH = 0.2  # [s] wall clock between re-counts of a per-sample topic's subscribers
+PER_SAMPLE = (*SENSOR_TOPICS, DRIVE_TORQUE.name)
+
+
+class PlantOutputs:
+    """The plant's publishers; stamps in ns, times in s of simulation time."""
+
+    def __init__(self, node: Node, period: float, block_size: int, clock_every: int) -> None:
+        self.period = period
+        self.block_size = block_size
+        self.clock_every = clock_every
+        self.wire = TickWire()
+        self.sensor_wire = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
+        self.applied_wire = BlockWire(SAMPLE_ROWS, APPLIED_COLUMNS)
+        self.publishers = {name: node.create_publisher(
+            messages.message_class(TOPICS_BY_NAME[name].msgtype), name,
+            qos(TOPICS_BY_NAME[name])) for name in PER_SAMPLE}
+        self.block_pub = node.create_publisher(Float64MultiArray, SENSOR_BLOCK.name,
+                                               qos(SENSOR_BLOCK))
+        self.applied_pub = node.create_publisher(Float64MultiArray, APPLIED_BLOCK.name,
+                                                 qos(APPLIED_BLOCK))
+        self.clock_pub = node.create_publisher(Clock, "/clock", 10)
+        self.watched: list[str] = []
+        self.counted_at = -float("inf")
+        # samples transport: the recorder's blocks, gathered tick by tick
+        self.rows: list[tuple[float, np.ndarray]] = []
+        self.applied: list[tuple[float, float, float, float]] = []
+
+    # ---------------------------------------------------------------- per-sample topics
+    def refresh(self, force: bool = False) -> None:
+        """Re-count who subscribes to the per-sample topics (every REFRESH s)."""
+        now = time.monotonic()
+        if force or now - self.counted_at >= REFRESH:
+            self.counted_at = now
+            self.watched = [n for n in PER_SAMPLE
+                            if self.publishers[n].get_subscription_count() > 0]
+
+    def samples(self, stamp: int, row: list[float]) -> None:
+        """A tick's sensor topics, to whoever listens (the encoder first: every
+        controller needs it)."""
+        self.refresh()
+        for name in self.watched:
+            if name != DRIVE_TORQUE.name:
+                self.publishers[name].publish(self.wire.sensor(name, stamp, row))
+
+    def torque(self, stamp: int, value: float) -> None:
+        """M_d applied from the tick at `stamp` on, to whoever listens."""
+        if DRIVE_TORQUE.name in self.watched:
+            self.publishers[DRIVE_TORQUE.name].publish(
+                self.wire.torque(DRIVE_TORQUE.name, stamp, value))
+
+    def clock(self, k: int, stamp: int) -> None:
+        if k % self.clock_every == 0:
+            self.clock_pub.publish(Clock(clock=messages.stamp(stamp)))
+
+    def clock_now(self, stamp: int) -> None:
+        self.clock_pub.publish(Clock(clock=messages.stamp(stamp)))
+
+    # ---------------------------------------------------------------- blocks
+    def blocks(self, times: np.ndarray, rows: np.ndarray, applied_times: np.ndarray,
+               applied: np.ndarray) -> None:
+        """A sensor block (rows sampled at `times`) and what was applied from
+        `applied_times` on (T_s, u, M_d)."""
+        self.block_pub.publish(self.sensor_wire.encode(np.column_stack([times, rows])))
+        if len(applied_times):
+            self.applied_pub.publish(self.applied_wire.encode(
+                np.column_stack([applied_times, applied])))
+
+    def applied_only(self, time_s: float, values: tuple[float, float, float]) -> None:
+        """The torques applied from the last tick on (the run's end)."""
+        self.applied_pub.publish(self.applied_wire.encode(np.array([[time_s, *values]])))
+
+    def gather(self, time_s: float, row: np.ndarray, steady: float, ripple: float,
+               drive: float) -> None:
+        """samples transport: one tick for the recorder's blocks; sent per block_size."""
+        self.rows.append((time_s, row.copy()))
+        self.applied.append((time_s, steady, ripple, drive))
+        if len(self.rows) >= self.block_size:
+            self.flush()
+
+    def flush(self) -> None:
+        """samples transport: send the ticks gathered so far."""
+        if not self.rows:
+            return
+        times = np.array([t for t, _ in self.rows])
+        self.blocks(times, np.array([r for _, r in self.rows]), times,
+                    np.array([a[1:] for a in self.applied]))
+        self.rows, self.applied = [], []
