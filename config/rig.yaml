@@ -24,7 +24,7 @@ plant_node:
     recorder: true             # wait for recorder_node at start and never outrun it
     command_timeout: 5.0       # [s] wall: lockstep wait for a tick's commands (> DDS repair, 3 s)
     startup_timeout: 30.0      # [s] wall: wait for the other nodes to appear
-    clock_rate: 1000.0         # [Hz] /clock messages per simulated second
+    clock_rate: 100.0          # [Hz] /clock messages per simulated second
     recorder_window: 500       # [ticks] lockstep lead over the recorder, at most
     ripple_fade: 0.01          # [s] a dropped or stale ripple fades to zero over this
     command_max_age: 0.05      # [s] realtime: older commands are stale

@@ -10,9 +10,14 @@ answers with the ripple for that tick. Either answer goes through the torque sin
 /drive/ripple_coefficients or /drive/torque_ripple, or an ODrive or CiA 402 drive
 over CAN through the drive guard; the algorithm does not change). Before
 `control_start` [s of the stamps' time] the controller answers zero (baseline).
-/fxlms/weights is published after every tick whose index (stamp / period) is a
-multiple of `weights_every` (with blocks: after the block holding such a tick): the
-ticks the offline runner records weights at.
+
+The weights go to the recorder in coefficients (transport.COEFFICIENT_COLUMNS, raw
+weights and the output gain): with blocks and the topic sink in the
+/drive/ripple_coefficients it answers with, else on /fxlms/coefficients after every
+tick whose index (stamp / period) is a multiple of ten (with blocks: after the block
+holding such a tick), the ticks the offline runner records weights at.
+/fxlms/weights, for viewers, goes out every `weights_every` ticks (blocks: after the
+block holding such a tick) while somebody subscribes to it.
 
 Observer mode (`observer: true`), against a replayed bag whose plant does not react:
 the recorded error is taken as the disturbance d and the controller adapts on the
@@ -40,6 +45,7 @@ from gear_whine_ros.control.observer import Observer
 from gear_whine_ros.control.secondary_path import load_secondary_path
 from gear_whine_ros.drive.drive_options import DriveOptions
 from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.physics.motor import HarmonicRipple
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file
 from gear_whine_ros.ros import messages
@@ -47,17 +53,26 @@ from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.messages import message_class
 from gear_whine_ros.ros.parameters import declare, declare_value
 from gear_whine_ros.ros.runtime import qos, run_node
-from gear_whine_ros.ros.torque_sinks import TorqueSink, make_sink
+from gear_whine_ros.ros.torque_sinks import TopicSink, TorqueSink, make_sink
 from gear_whine_ros.ros.wire import MessageReader
 from gear_whine_ros.topics import (
     ENCODER,
+    FXLMS_COEFFICIENTS,
     FXLMS_WEIGHTS,
     GEAR_ANGULAR_ACCEL,
     GEAR_BEARING_IMU,
     PINION_ANGULAR_ACCEL,
     SENSOR_BLOCK,
 )
-from gear_whine_ros.transport import SAMPLE_ROWS, SENSOR_COLUMNS, Transport, weights_due
+from gear_whine_ros.transport import (
+    COEFFICIENT_COLUMNS,
+    ORDER_ROWS,
+    SAMPLE_ROWS,
+    SENSOR_COLUMNS,
+    Transport,
+    coefficient_rows,
+    weights_due,
+)
 
 # Where the encoder's gear angle and speed are in a sensor block's rows.
 GEAR_ANGLE = SENSOR_COLUMNS.index("position_gear")
@@ -115,18 +130,29 @@ class FxlmsNode(Node):
                                                             self.transport)
         self.weights_pub = self.create_publisher(Float64MultiArray, FXLMS_WEIGHTS.name,
                                                  qos(FXLMS_WEIGHTS))
+        # The recorder's weights: in the coefficients answering each block (the topic
+        # sink with blocks), else in a report of them.
+        self.report = None
+        if not (self.transport.blocks and isinstance(self.sink, TopicSink)):
+            self.report = self.create_publisher(Float64MultiArray, FXLMS_COEFFICIENTS.name,
+                                                qos(FXLMS_COEFFICIENTS))
+            self.report_wire = BlockWire(ORDER_ROWS, COEFFICIENT_COLUMNS)
         self.pending: dict[int, _Tick] = {}
         self.ticks = 0
         self.bad_messages = 0
         signal = config.error_signal
-        if self.transport.blocks:
-            self.block = self.transport.block_size
-            self.error_column = 1 + ERROR_COLUMNS[signal]  # the time column first
-            self.blocks = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
-            self.create_subscription(Float64MultiArray, SENSOR_BLOCK.name, self.on_block,
-                                     qos(SENSOR_BLOCK), raw=True)
+        self.block = self.transport.control_block
+        if observer:  # a replayed bag: its per-sample topics
+            self.subscribe_sample_topics(signal)
             return
-        # Serialized in (read in place, ros.wire): a tick costs microseconds.
+        # Serialized in (read in place): a block costs microseconds.
+        self.error_column = 1 + ERROR_COLUMNS[signal]  # the time column first
+        self.blocks = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
+        self.create_subscription(Float64MultiArray, SENSOR_BLOCK.name, self.on_block,
+                                 qos(SENSOR_BLOCK), raw=True)
+
+    def subscribe_sample_topics(self, signal: str) -> None:
+        """The encoder and the error signal's topic, paired by stamp (observer mode)."""
         self.encoder = MessageReader(ENCODER, ("position", "velocity"))
         self.create_subscription(JointState, ENCODER.name, self.on_encoder, qos(ENCODER),
                                  raw=True)
@@ -142,26 +168,51 @@ class FxlmsNode(Node):
                                      qos(spec), raw=True)
 
     def on_block(self, data: bytes) -> None:
+        """The plant's samples: a block (blocks), or one tick (samples)."""
         rows = self.blocks.decode(data)
         if rows is None or len(rows) != self.block or not np.all(np.isfinite(rows[:, 0])):
             self._report_bad()  # no block of this graph's size: nothing to answer
             return
         first = round(rows[0, 0] / self.period)  # tick index, from 1 as its stamp k T
         theta, speed, error = rows[:, GEAR_ANGLE], rows[:, GEAR_SPEED], rows[:, self.error_column]
+        if not self.transport.blocks:
+            self.answer_tick(first, theta[0], speed[0], error[0])
+            return
         before = self.controller.invalid_samples
-        if self.observer is not None:
-            for i in range(len(rows)):
-                self.controller.enabled = first + i >= self.enable_tick
-                self.observer.update_in_block(theta[i], speed[i], error[i], i == len(rows) - 1)
-        else:
-            self.controller.update_block(theta, speed, error, first, self.enable_tick)
+        self.controller.update_block(theta, speed, error, first, self.enable_tick)
         if self.controller.invalid_samples > before:
             self._report_bad()
-        self.sink.send_harmonic(self.controller.harmonic_ripple(float(rows[-1, 0])))
-        self.ticks += len(rows)
-        if weights_due(first, first + len(rows) - 1, self.weights_every):
-            self.weights_pub.publish(messages.labelled_array(self.controller.weight_fields(),
-                                                             self.controller.weights))
+        self.answer_block(first, first + len(rows) - 1, float(rows[-1, 0]))
+
+    def answer_block(self, first: int, last: int, time_s: float) -> None:
+        """Blocks: the coefficients after ticks first..last, in force from `time_s`."""
+        command = self.controller.harmonic_ripple(time_s)
+        self.sink.send_harmonic(command)
+        self.ticks += last - first + 1
+        self.publish_weights(first, last, command)
+
+    def answer_tick(self, index: int, theta: float, speed: float, error: float) -> None:
+        """One tick's update; samples: its ripple, blocks (observer): at a block's end
+        the coefficients."""
+        self.controller.enabled = index >= self.enable_tick
+        before = self.controller.invalid_samples
+        stamp = round(index * self.period * 1e9)
+        end = False  # blocks: the tick ends a block
+        if self.observer is None:
+            y = self.controller.update(theta, speed, error)
+        elif self.transport.blocks:
+            end = index % self.transport.block_size == 0
+            self.observer.update_in_block(theta, speed, error, end)
+        else:
+            y, _ = self.observer.update(theta, speed, error)
+        if self.controller.invalid_samples > before:
+            self._report_bad()
+        if not self.transport.blocks:
+            self.sink.send(stamp, y)
+            self.ticks += 1
+            self.publish_weights(index, index, None, stamp)
+        elif end:
+            self.answer_block(index - self.transport.block_size + 1, index, stamp * 1e-9)
 
     def on_encoder(self, data: bytes) -> None:
         read = self.encoder.read(data)
@@ -195,20 +246,18 @@ class FxlmsNode(Node):
             return
         del self.pending[stamp]
         index = round(stamp * 1e-9 / self.period)  # from 1, as the offline runner counts
-        self.controller.enabled = index >= self.enable_tick
-        before = self.controller.invalid_samples
-        if self.observer is not None:
-            y, _ = self.observer.update(tick.encoder[0], tick.encoder[1], tick.error)
-        else:
-            y = self.controller.update(tick.encoder[0], tick.encoder[1], tick.error)
-        if self.controller.invalid_samples > before:
-            self._report_bad()
-        self.sink.send(stamp, y)
-        self.ticks += 1
-        if index % self.weights_every == 0:
-            msg = messages.labelled_array(self.controller.weight_fields(),
-                                          self.controller.weights)
-            self.weights_pub.publish(msg)
+        self.answer_tick(index, tick.encoder[0], tick.encoder[1], tick.error)
+
+    def publish_weights(self, first: int, last: int, command: HarmonicRipple | None,
+                        stamp: int = 0) -> None:
+        """After ticks first..last: the recorder's report, the viewers' weights."""
+        if self.report is not None and weights_due(first, last):
+            command = command or self.controller.harmonic_ripple(stamp * 1e-9)
+            self.report.publish(self.report_wire.encode(coefficient_rows(command)))
+        if (weights_due(first, last, self.weights_every)
+                and self.weights_pub.get_subscription_count()):
+            self.weights_pub.publish(messages.labelled_array(self.controller.weight_fields(),
+                                                             self.controller.weights))
 
     def _report_bad(self) -> None:
         self.bad_messages += 1

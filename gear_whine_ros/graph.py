@@ -42,7 +42,8 @@ def _names(*classes: type) -> frozenset[str]:
 
 FXLMS_NODE_OPTIONS = frozenset({"secondary_path", "control_start", "weights_every", "observer"})
 RECORDER = NodeSpec("recorder_node", "gear_whine_ros.recorder_node",
-                    frozenset({"output", "chunk_period"}))
+                    frozenset({"output", "chunk_period", "sensor_rate"})
+                    | _names(Transport))
 PID = NodeSpec("pid_node", "gear_whine_ros.pid_node",
                _names(RigParameters, PidGains, Transport))
 FXLMS = NodeSpec("fxlms_node", "gear_whine_ros.fxlms_node",
@@ -119,11 +120,12 @@ def validate(controller: str, params: dict[str, dict[str, Any]]) -> GraphSetup:
     plant = params["plant_node"]
     rig = RigParameters.from_mapping(_pick(plant, RigParameters), origin="plant_node")
     transport = Transport.from_mapping(_pick(plant, Transport), origin="plant_node")
-    for node in ("pid_node", "fxlms_node"):
+    for node in ("pid_node", "fxlms_node", "recorder_node"):
         other = RigParameters.from_mapping(_pick(params[node], RigParameters), origin=node)
         theirs = Transport.from_mapping(_pick(params[node], Transport), origin=node)
-        if controller != "none" or node == "pid_node":
-            differs = sorted(k for k, v in other.as_dict().items() if rig.as_dict()[k] != v)
+        if controller != "none" or node != "fxlms_node":
+            differs = sorted(k for k, v in other.as_dict().items() if rig.as_dict()[k] != v
+                             and (node != "recorder_node" or k == "sensor_rate"))
             differs += [k for k in ("transport", "block_size")
                         if getattr(theirs, k) != getattr(transport, k)]
             if differs:

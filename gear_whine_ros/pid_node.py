@@ -1,15 +1,15 @@
 """pid_node: the PID speed controller as a ROS 2 node (thin wrapper on control.pid).
 
-Blocks transport (transport.py): subscribes /rig/sensor_block and answers every block
-once with the steady torque T_s from the block's drive speeds (a speed loop at
-sensor_rate / block_size). Samples transport: subscribes /rig/encoder and answers
-every tick. The answer goes to /drive/steady_torque stamped with the last sample it
-answers, so the plant can match commands to blocks in lock-step and measure their age
-in real time. Parameters: the rig's (operating point, for the set point and the feed-forward
-start) and the PID gains, from the parameter file (`/**` and `pid_node` sections).
-A malformed encoder message (wrong joints, a NaN speed) holds the last output and is
-reported once; one whose stamp cannot be read is not answered (there is no tick to
-answer), which the plant reports as silence.
+Subscribes /rig/sensor_block and answers every block once with the steady torque T_s
+from the block's drive speeds: a speed loop at sensor_rate / block_size with blocks
+transport (transport.py), at the sensor rate with samples (blocks of one sample). The
+answer goes to /drive/steady_torque stamped with the last sample it answers, so the
+plant can match commands to blocks in lock-step and measure their age in real time.
+Parameters: the rig's (operating point, for the set point and the feed-forward start),
+the transport and the PID gains, from the parameter file (`/**` and `pid_node`
+sections). A block with a NaN speed holds the last output and is reported once; a
+malformed block, or one of another size, is not answered (there is no tick to answer),
+which the plant reports as silence.
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ import sys
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from gear_whine_ros.control.pid import PidGains, PidSpeedController
@@ -29,8 +28,8 @@ from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.parameters import declare
 from gear_whine_ros.ros.runtime import qos, run_node
-from gear_whine_ros.ros.wire import MessageReader, TickWire
-from gear_whine_ros.topics import ENCODER, SENSOR_BLOCK, STEADY_TORQUE
+from gear_whine_ros.ros.wire import TickWire
+from gear_whine_ros.topics import SENSOR_BLOCK, STEADY_TORQUE
 from gear_whine_ros.transport import SAMPLE_ROWS, SENSOR_COLUMNS, Transport, stamp_ns
 
 DRIVE_SPEED = SENSOR_COLUMNS.index("velocity_drive")  # the drive shaft's (paper Fig. 5)
@@ -58,15 +57,10 @@ class PidNode(Node):
                                                qos(STEADY_TORQUE))
         self.wire = TickWire()
         self.bad_messages = 0
-        # Serialized in, serialized out: a tick costs microseconds, not a deserialisation.
-        if self.transport.blocks:
-            self.blocks = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
-            self.create_subscription(Float64MultiArray, SENSOR_BLOCK.name, self.on_block,
-                                     qos(SENSOR_BLOCK), raw=True)
-        else:
-            self.reader = MessageReader(ENCODER, ("velocity",))
-            self.create_subscription(JointState, ENCODER.name, self.on_encoder, qos(ENCODER),
-                                     raw=True)
+        # Serialized in, serialized out: a block costs microseconds, not a deserialisation.
+        self.blocks = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
+        self.create_subscription(Float64MultiArray, SENSOR_BLOCK.name, self.on_block,
+                                 qos(SENSOR_BLOCK), raw=True)
 
     def on_block(self, data: bytes) -> None:
         rows = self.blocks.decode(data)
@@ -80,24 +74,11 @@ class PidNode(Node):
         self.publisher.publish(self.wire.torque(STEADY_TORQUE.name, stamp_ns(rows[-1, 0]),
                                                 torque))
 
-    def on_encoder(self, data: bytes) -> None:
-        read = self.reader.read(data)
-        if read is None:
-            self._report_bad()
-            return  # without a readable stamp there is no tick to answer
-        stamp, velocity = read
-        speed = velocity[0]  # the drive shaft's speed (paper Fig. 5)
-        if not math.isfinite(speed):
-            self._report_bad()
-        torque = self.pid.update(speed)  # a non-finite speed holds the output
-        self.publisher.publish(self.wire.torque(STEADY_TORQUE.name, stamp, torque))
-
     def _report_bad(self) -> None:
         self.bad_messages += 1
         if self.bad_messages == 1:
-            topic = SENSOR_BLOCK.name if self.transport.blocks else ENCODER.name
             self.get_logger().warning(
-                f"{topic}: malformed or non-finite message, holding T_s = "
+                f"{SENSOR_BLOCK.name}: malformed or non-finite block, holding T_s = "
                 f"{self.pid.output:.4g} N m (reported once)")
 
 

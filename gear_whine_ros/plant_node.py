@@ -5,11 +5,13 @@ Transport (transport.py; parameters `transport`, `block_size`, shared by the gra
 * blocks (default): the plant integrates a block of block_size sensor periods under
   the commands answering the previous block (the steady torque held, the torque ripple
   synthesised at every physics step from the FxLMS's harmonic coefficients, or held
-  from a drive's frames), then publishes /rig/sensor_block and /drive/applied_block;
-  the per-sample topics go out at `monitor_rate` for ROS tools.
-* samples: every tick the sensor topics go out, the PID and the FxLMS answer, and
-  M_d = T_s + y is applied over the next period (the paper's timing); the recorder's
-  blocks are gathered over block_size ticks.
+  from a drive's frames), then publishes /rig/sensor_block, and the previous block's
+  /rig/record_block (its samples with the torques applied from each on, for the
+  recorder); the per-sample topics go out at `monitor_rate` for ROS tools.
+* samples: every tick goes out as a sensor block of one sample (and on the per-sample
+  topics, to whoever subscribes), the PID and the FxLMS answer it, and M_d = T_s + y
+  is applied over the next period (the paper's timing); the record blocks are
+  gathered over block_size ticks.
 
 Timing mode (`mode`):
 
@@ -60,14 +62,13 @@ from gear_whine_ros.ros.plant_outputs import PlantOutputs
 from gear_whine_ros.ros.runtime import SPIN_STEP, qos, run_node
 from gear_whine_ros.simulate import run_ticks
 from gear_whine_ros.topics import (
-    APPLIED_BLOCK,
-    ENCODER,
+    RECORD_BLOCK,
     RECORDER_PROGRESS,
     RIG_TIMING,
     SENSOR_BLOCK,
     STEADY_TORQUE,
 )
-from gear_whine_ros.transport import Transport
+from gear_whine_ros.transport import RecordJoiner, Transport
 
 SETTLE = 0.5  # [s] after discovery, for the peers' side of the matching to complete
 FINAL_WAIT = 10.0  # [s] longest wait for the recorder to confirm the last tick
@@ -119,6 +120,7 @@ class PlantNode(Node):
         rate = self.options.monitor_rate
         self.monitor_every = (0 if rate == 0 else
                               max(1, round(self.rig.sensor_rate / rate / self.block)))
+        self.joiner = RecordJoiner()
         self.ticks = 0
         self.wall = 0.0
 
@@ -172,15 +174,17 @@ class PlantNode(Node):
                             self.fade_step if fading(RIPPLE) else 0.0)
 
     def publish_block(self, rows: np.ndarray, applied: np.ndarray) -> None:
-        """The block just integrated (its last tick is plant.ticks), with monitors."""
+        """The block just integrated (its last tick is plant.ticks), the previous one's
+        record, the monitors."""
         last = self.plant.ticks
-        times = np.arange(last - len(rows), last + 1) * self.plant.period
-        self.outputs.blocks(times[1:], rows, times[:-1], applied)
+        times = np.arange(last - len(rows) + 1, last + 1) * self.plant.period
+        self.outputs.sensor_block(times, rows)
+        self.outputs.record(self.joiner.add(times, rows, applied))
         blocks_done = last // self.block
         if self.monitor_every and blocks_done % self.monitor_every == 0:
             self.outputs.samples(self.stamp(last), rows[-1].tolist())
             self.outputs.torque(self.stamp(last - 1), float(applied[-1, 2]))
-        self.outputs.clock_now(self.stamp(last))
+        self.outputs.clock_passed(last - len(rows), last, self.stamp(last))
 
     # ---------------------------------------------------------------- the run
     def run(self, spin: Callable[[float], None], stopped: Callable[[], bool]) -> int:
@@ -221,9 +225,8 @@ class PlantNode(Node):
             command = self.motor_command(self.gate.held, self.gate.gain, self.gate.fading)
             if self.options.recorder and stamp - self.progress > window:
                 self.wait_for_recorder(spin, stopped, stamp - window)
-        if self.ticks:  # what the last commands apply, so every tick has its torques
-            self.outputs.applied_only(self.ticks * self.plant.period,
-                                      self.plant.applied_now(command))
+        # The last block's record, with what the last commands apply from its end on.
+        self.outputs.record(self.joiner.close(self.plant.applied_now(command)))
 
     def run_lockstep_samples(self, spin, stopped, last: int | None) -> None:
         command = self.initial_steady
@@ -234,6 +237,7 @@ class PlantNode(Node):
             row = self.plant.step_row(command)
             stamp = self.stamp(k)
             self.gate.start_tick(stamp)
+            self.outputs.sensor_block(np.array([k * self.plant.period]), row[None, :])
             self.outputs.samples(stamp, row.tolist())
             self.outputs.clock(k, stamp)
             self.answers(spin, stopped, stamp)
@@ -293,8 +297,7 @@ class PlantNode(Node):
             self.latest.apply(self.stamp(self.ticks))
             command = self.motor_command(self.latest.held, self.latest.gain,
                                          self.latest.fading)
-            self.outputs.applied_only(self.ticks * self.plant.period,
-                                      self.plant.applied_now(command))
+            self.outputs.record(self.joiner.close(self.plant.applied_now(command)))
 
     def command_age(self, start_stamp: int) -> float:
         """[blocks] of the oldest command held: 0 if it answers the block just before."""
@@ -327,6 +330,7 @@ class PlantNode(Node):
                 row = self.plant.step_row(command)
                 stamp = self.stamp(k)
                 self.published_at[k % LATENCY_RING] = time.perf_counter()
+                self.outputs.sensor_block(np.array([k * period]), row[None, :])
                 self.outputs.samples(stamp, row.tolist())
                 self.outputs.clock(k, stamp)
                 self.ticks = k
@@ -383,18 +387,14 @@ class PlantNode(Node):
         ripple_topics = self.inputs.ripple_topics
         if self.options.fxlms and not any(self.count_publishers(t) for t in ripple_topics):
             missing.append(f"fxlms_node (nobody publishes {' or '.join(ripple_topics)})")
-        blocks = {name: self.count_subscribers(name)
-                  for name in (SENSOR_BLOCK.name, APPLIED_BLOCK.name)}
         if self.options.recorder and (self.count_publishers(RECORDER_PROGRESS.name) == 0
-                                      or not all(blocks.values())):
+                                      or self.count_subscribers(RECORD_BLOCK.name) == 0):
             missing.append("recorder_node (start it, or set recorder:=false)")
-        # The controllers' input: the sensor blocks, or the encoder of every tick.
-        topic = SENSOR_BLOCK.name if self.transport.blocks else ENCODER.name
-        readers = 1 + int(self.options.fxlms) + int(
-            self.options.recorder and self.transport.blocks)
-        if not missing and self.count_subscribers(topic) < readers:
-            missing.append(f"{readers} subscribers of {topic} (have "
-                           f"{self.count_subscribers(topic)})")
+        # The controllers' input: the sensor blocks (of one sample with samples).
+        readers = 1 + int(self.options.fxlms)
+        if not missing and self.count_subscribers(SENSOR_BLOCK.name) < readers:
+            missing.append(f"{readers} subscribers of {SENSOR_BLOCK.name} (have "
+                           f"{self.count_subscribers(SENSOR_BLOCK.name)})")
         return missing
 
     def wait_for_peers(self, spin, stopped) -> None:

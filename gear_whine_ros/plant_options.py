@@ -45,10 +45,11 @@ class PlantOptions:
     startup_timeout: float = _spec(30.0, "s", "wall-clock wait for the controllers and the "
                                    "recorder to appear on the graph", "chosen", low=0.0,
                                    low_open=True, high=3600.0)
-    clock_rate: float = _spec(1000.0, "Hz", "/clock publications per second of simulated "
-                              "time (ros2 bag play uses 40 Hz; every tick would double the "
-                              "messages each node receives)", "chosen", low=0.0,
-                              low_open=True, high=1e6)
+    clock_rate: float = _spec(100.0, "Hz", "/clock publications per second of simulated "
+                              "time: every node with use_sim_time takes each one (ros2 bag "
+                              "play uses 40 Hz; 100 Hz gives ROS time 10 ms steps)",
+                              "measured: 1 kHz cost the lock-step graph a third of its speed",
+                              low=0.0, low_open=True, high=1e6)
     recorder_window: int = _spec(500, "ticks", "lockstep: most ticks the plant may lead the "
                                  "recorder by; below the topics' history depth, so no "
                                  "message is overwritten before it is recorded", "chosen",

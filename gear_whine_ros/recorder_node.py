@@ -1,24 +1,25 @@
 """recorder_node: records the rig's run to a rosbag2 (MCAP) bag, every sample, losing nothing.
 
-The plant sends what it sampled and what its motor applied in blocks, in every
-transport (/rig/sensor_block, /drive/applied_block); the recorder pairs them by tick
-(bag.tick_assembly) and writes the per-sample topics of the bag contract, one message
-per tick, with the offline runner's writer (bag.rig_bag): the same bytes as
-`gear-whine simulate` writes for the same samples. /fxlms/weights is stamped with the
-tick of the FxLMS command its node published just before it (by the DDS source
-timestamps: /drive/torque_ripple, /drive/ripple_coefficients or /drive/ripple_samples),
-/rig/timing with the latest tick. Messages are taken serialized, without a callback
+The plant sends what it sampled and what its motor applied from each sample on in
+blocks, in every transport (/rig/record_block); the recorder writes the per-sample
+topics of the bag contract from them, one message per tick, with the offline runner's
+writer (bag.rig_bag, bag.tick_assembly): the same bytes as `gear-whine simulate`
+writes for the same samples. /fxlms/weights: the weights the FxLMS sent in its
+coefficients (/drive/ripple_coefficients with blocks and the topic sink, else its
+report /fxlms/coefficients), stamped with their time, after each control block that
+holds a tenth tick (transport.weights_due, as the offline runner records them).
+/rig/timing gets the latest tick. Messages are taken serialized, without a callback
 each (ros.taps).
 
 The recorder tells the plant how far it got (/recorder/progress: the latest tick it
-holds both blocks of), so in lock-step the plant never outruns it by more than the
-topics' history. Ticks are written HOLD behind the newest (weights from another node
-may come a little later than the ticks they follow). On SIGINT/SIGTERM it takes what is
-still arriving (until the topics are quiet, at most DRAIN_LIMIT) and finalises the bag.
-A chunk is closed at 1 MiB, or after `chunk_period` at the first moment nothing waits
-to be recorded, and handed to the OS at once, so after a SIGKILL the bag holds
-everything up to then (`gear-whine bag repair`); a write error (disk full) stops the
-recorder with one line, keeping the closed chunks.
+holds), so in lock-step the plant never outruns it by more than the topics' history.
+Ticks are written HOLD behind the newest (weights from another node may come a little
+later than the ticks they follow). On SIGINT/SIGTERM it takes what is still arriving
+(until the topics are quiet, at most DRAIN_LIMIT) and finalises the bag. A chunk is
+closed at 1 MiB, or after `chunk_period` at the first moment nothing waits to be
+recorded, and handed to the OS at once, so after a SIGKILL the bag holds everything up
+to then (`gear-whine bag repair`); a write error (disk full) stops the recorder with
+one line, keeping the closed chunks.
 """
 
 from __future__ import annotations
@@ -30,43 +31,40 @@ from collections import deque
 
 import numpy as np
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
-from std_msgs.msg import Float64MultiArray, Int64
+from std_msgs.msg import Int64
 
 from gear_whine_ros.bag.rig_bag import RigBagWriter
-from gear_whine_ros.bag.tick_assembly import TickAssembler, ticks_batch
+from gear_whine_ros.bag.tick_assembly import TickAssembler, record_stamps, ticks_batch
+from gear_whine_ros.control.fxlms import weight_fields
 from gear_whine_ros.errors import InputFileError, ParameterError
+from gear_whine_ros.physics import kernel as kn
+from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.block_wire import BlockWire
-from gear_whine_ros.ros.parameters import declare_value
+from gear_whine_ros.ros.parameters import declare, declare_value
 from gear_whine_ros.ros.runtime import qos, run_node
 from gear_whine_ros.ros.taps import Taps
-from gear_whine_ros.ros.wire import stamp_of
 from gear_whine_ros.topics import (
-    APPLIED_BLOCK,
-    FXLMS_WEIGHTS,
+    FXLMS_COEFFICIENTS,
+    RECORD_BLOCK,
     RECORDER_PROGRESS,
     RIG_TIMING,
     RIPPLE_COEFFICIENTS,
-    RIPPLE_SAMPLES,
-    SENSOR_BLOCK,
-    TORQUE_RIPPLE,
 )
 from gear_whine_ros.transport import (
-    APPLIED_COLUMNS,
     COEFFICIENT_COLUMNS,
     ORDER_ROWS,
-    RIPPLE_SAMPLE_COLUMNS,
+    RECORD_COLUMNS,
     SAMPLE_ROWS,
-    SENSOR_COLUMNS,
+    Transport,
+    stamp_ns,
+    weights_due,
 )
 
-TAKEN = (SENSOR_BLOCK, APPLIED_BLOCK, FXLMS_WEIGHTS, RIG_TIMING, TORQUE_RIPPLE,
-         RIPPLE_COEFFICIENTS, RIPPLE_SAMPLES)
-COMMANDS = (TORQUE_RIPPLE.name, RIPPLE_COEFFICIENTS.name, RIPPLE_SAMPLES.name)
+COEFFICIENTS = (RIPPLE_COEFFICIENTS.name, FXLMS_COEFFICIENTS.name)
+TAKEN = (RECORD_BLOCK, RIG_TIMING, RIPPLE_COEFFICIENTS, FXLMS_COEFFICIENTS)
 PROGRESS_EVERY = 0.01  # [s] wall clock between progress messages, at most
 POLL = 0.001  # [s] wait when nothing has arrived
-COMMANDS_KEPT = 1000  # recent FxLMS commands' (publish time, stamp), to stamp the weights
 QUIET = 0.3  # [s] without a message before a stopping recorder closes the bag
 DRAIN_LIMIT = 5.0  # [s] longest a stopping recorder keeps taking messages
 HOLD = 0.2  # [s of simulated time] ticks wait this long for their weights
@@ -88,16 +86,16 @@ class RecorderNode(Node):
                 and self.chunk_period > 0.0):
             raise ParameterError(f"parameter 'chunk_period' = {self.chunk_period!r} must be a "
                                  "finite number of seconds > 0")
+        self.transport = declare(self, Transport)
+        rate = declare_value(self, "sensor_rate", RigParameters().sensor_rate,
+                             "sensor rate [Hz] (the rig's): the ticks whose weights are "
+                             "recorded")
+        self.period_ns = RigParameters(sensor_rate=float(rate)).sensor_period * 1e9
         self.writer = RigBagWriter(output, extra_topics=(RIG_TIMING,))
         self.assembler = TickAssembler(hold_ns=round(HOLD * 1e9))
-        self.sensor_wire = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
-        self.applied_wire = BlockWire(SAMPLE_ROWS, APPLIED_COLUMNS)
-        self.command_wires = {RIPPLE_COEFFICIENTS.name: BlockWire(ORDER_ROWS,
-                                                                  COEFFICIENT_COLUMNS),
-                              RIPPLE_SAMPLES.name: BlockWire(SAMPLE_ROWS,
-                                                             RIPPLE_SAMPLE_COLUMNS)}
+        self.record_wire = BlockWire(SAMPLE_ROWS, RECORD_COLUMNS)
+        self.coefficient_wire = BlockWire(ORDER_ROWS, COEFFICIENT_COLUMNS)
         self.chunk_closed_at = time.monotonic()
-        self.commands: deque[tuple[int, int]] = deque(maxlen=COMMANDS_KEPT)  # (sent, stamp)
         self.latest_stamp = 0
         self.timing: deque[tuple[int, bytes]] = deque()  # written once their tick is
         self.malformed: dict[str, int] = {}
@@ -112,67 +110,43 @@ class RecorderNode(Node):
 
     # ---------------------------------------------------------------- messages
     def on_message(self, topic: str, data: bytes, sent_ns: int = 0) -> None:
-        if topic == SENSOR_BLOCK.name:
-            rows = self.sensor_wire.decode(data)
-            if rows is not None and rows.shape[1] == len(SENSOR_COLUMNS):
-                stamps = np.round(rows[:, 0] * 1e9).astype(np.int64)
-                self.assembler.add_sensors(stamps, rows[:, 1:])
-                self.latest_stamp = max(self.latest_stamp, int(stamps[-1]))
-                return
-        elif topic == APPLIED_BLOCK.name:
-            rows = self.applied_wire.decode(data)
+        if topic == RECORD_BLOCK.name:
+            rows = self.record_wire.decode(data)
             if rows is not None:
-                self.assembler.add_applied(np.round(rows[:, 0] * 1e9).astype(np.int64),
-                                           rows[:, 1:])
-                return
-        elif topic == FXLMS_WEIGHTS.name:
-            if self.on_weights(data, sent_ns):
+                stamps = record_stamps(rows[:, 0])
+                self.assembler.add_ticks(stamps, rows[:, 1 : 1 + kn.N_OUT],
+                                         rows[:, 1 + kn.N_OUT :])
+                self.latest_stamp = max(self.latest_stamp, int(stamps[-1]))
                 return
         elif topic == RIG_TIMING.name:
             self.timing.append((self.latest_stamp, data))
             return
-        elif topic in COMMANDS:
-            stamp = self.command_stamp(topic, data)
-            if stamp is not None:
-                self.commands.append((sent_ns, stamp))
-                return
+        elif topic in COEFFICIENTS and self.on_coefficients(data):
+            return
         self.malformed[topic] = self.malformed.get(topic, 0) + 1
         if self.malformed[topic] == 1:
             self.get_logger().warning(f"{topic}: a malformed message not recorded "
                                       "(reported once)")
 
-    def command_stamp(self, topic: str, data: bytes) -> int | None:
-        """The tick an FxLMS command answers (its first time column, or its stamp)."""
-        if topic == TORQUE_RIPPLE.name:
-            return stamp_of(data)
-        rows = self.command_wires[topic].decode(data)
-        return None if rows is None else round(float(rows[0, 0]) * 1e9)
-
-    def on_weights(self, data: bytes, sent_ns: int) -> bool:
-        """A /fxlms/weights message: its columns (learnt from the first), its stamp."""
-        try:
-            named = messages.read_labelled(deserialize_message(data, Float64MultiArray))
-        except Exception:  # any decoding failure: a malformed message
-            named = None
-        if named is None:
+    def on_coefficients(self, data: bytes) -> bool:
+        """The weights in an FxLMS's coefficients, after the control blocks that hold a
+        tenth tick (the offline runner's)."""
+        rows = self.coefficient_wire.decode(data)
+        if rows is None or not np.all(np.isfinite(rows)):
             return False
-        fields = tuple(named)
+        last = round(float(rows[0, 0]) * 1e9 / self.period_ns)  # the block's last tick
+        self.learn(weight_fields(rows[:, 5]))
+        if weights_due(last - self.transport.control_block + 1, last):
+            self.assembler.add_weights(stamp_ns(float(rows[0, 0])),
+                                       np.ascontiguousarray(rows[:, 6:8]).ravel())
+        return True
+
+    def learn(self, fields: tuple[str, ...]) -> bool:
+        """The weights' columns, from the first weights seen; False if they differ."""
         if self.writer.weight_fields is None:
             self.writer.set_weight_fields(fields)
             self.assembler.expect_weights(len(fields))
-        elif fields != self.writer.weight_fields:
-            return False
-        self.assembler.add_weights(self.weights_stamp(sent_ns), np.array(list(named.values())))
-        return True
-
-    def weights_stamp(self, sent_ns: int) -> int:
-        """The stamp of the command its node published last before these weights."""
-        for name in COMMANDS:
-            self.take_topic(name)
-        for sent, stamp in reversed(self.commands):
-            if sent <= sent_ns:
-                return stamp
-        return self.commands[-1][1] if self.commands else 0
+        return fields == self.writer.weight_fields
 
     # ---------------------------------------------------------------- writing
     def write(self, flush: bool = False) -> None:
@@ -247,8 +221,7 @@ class RecorderNode(Node):
         self.writer.close()
         a = self.assembler
         counts = {t: n for t, n in self.writer.counts.items() if n}
-        lost = {"ticks without applied torques": a.lost_applied,
-                "ticks without samples": a.lost_sensors, "late weights": a.lost_weights}
+        lost = {"ticks": a.lost_ticks, "late weights": a.lost_weights}
         print(f"recorder_node: {sum(counts.values())} messages on {len(counts)} topics in "
               f"{self.writer.path}: " + ", ".join(f"{t} {n}" for t, n in counts.items())
               + "; lost: " + (", ".join(f"{n} {what}" for what, n in lost.items() if n)

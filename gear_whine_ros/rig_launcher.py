@@ -85,7 +85,7 @@ def _overrides(out: Path, mode: str, duration: float, rate: float | None,
               "block_size": block_size}
     for key, value in shared.items():  # a node's own section wins over rig.yaml's wildcard
         if value is not None:
-            for name in ("plant_node", "pid_node", "fxlms_node"):
+            for name in ("plant_node", "pid_node", "fxlms_node", "recorder_node"):
                 sections.setdefault(name, {})[key] = value
     return {name: {"ros__parameters": values} for name, values in sections.items()}
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from gear_whine_ros.bag.rig_bag import RigBagWriter
-from gear_whine_ros.bag.tick_assembly import TickAssembler, Ticks, ticks_batch
+from gear_whine_ros.bag.tick_assembly import TickAssembler, Ticks, record_stamps, ticks_batch
 from gear_whine_ros.block_loop import BlockLoop
 from gear_whine_ros.closed_loop import ClosedLoop
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
@@ -30,7 +30,7 @@ from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import MESH, Plant
 from gear_whine_ros.progress import Progress
 from gear_whine_ros.topics import MESH_FIELDS
-from gear_whine_ros.transport import WEIGHT_DECIMATION, Transport, weights_due
+from gear_whine_ros.transport import WEIGHT_DECIMATION, RecordJoiner, Transport, weights_due
 
 BATCH_TICKS = 2000  # ticks per compiled call and bag write: amortised, yet flushed often
 MESH_COLUMN = {name: MESH.start + i for i, name in enumerate(MESH_FIELDS)}
@@ -262,23 +262,29 @@ def _sample_batches(plant: Plant, pid: PidSpeedController, fxlms: FxlmsControlle
 def _block_batches(plant: Plant, pid: PidSpeedController, fxlms: FxlmsController | None,
                    enable_tick: int, block_size: int, ticks: int,
                    injection: np.ndarray | None) -> Iterator[Ticks]:
-    """Block transport: BlockLoop block by block, paired into ticks by a TickAssembler."""
+    """Block transport: BlockLoop block by block, records joined as the plant node does."""
     loop = BlockLoop(plant, pid, block_size, fxlms, enable_tick)
     assembler = TickAssembler(len(fxlms.weights) if fxlms else 0)
+    joiner = RecordJoiner()
     per_block = block_size * plant.steps
     batch_ns = BATCH_TICKS * plant.period * 1e9
+
+    def take_in(record: np.ndarray | None) -> None:
+        if record is not None:
+            assembler.add_ticks(record_stamps(record[:, 0]), record[:, 1 : 1 + kn.N_OUT],
+                                record[:, 1 + kn.N_OUT :])
+
     for b in range(ticks // block_size):
         first = b * block_size + 1
         rows, applied = loop.step(None if injection is None
                                   else injection[b * per_block : (b + 1) * per_block])
-        stamps = _stamps(first - 1, block_size + 1, plant.period)
-        assembler.add_sensors(stamps[1:], rows)
-        assembler.add_applied(stamps[:-1], applied)
+        take_in(joiner.add(np.arange(first, first + block_size) * plant.period, rows,
+                           applied))
         if fxlms is not None and weights_due(first, first + block_size - 1):
-            assembler.add_weights(int(stamps[-1]), fxlms.weights)
+            assembler.add_weights(round(plant.ticks * plant.period * 1e9), fxlms.weights)
         if assembler.complete - assembler.written >= batch_ns:
             yield assembler.take()
-    assembler.add_applied(_stamps(ticks, 1, plant.period), np.array([loop.applied_now()]))
+    take_in(joiner.close(loop.applied_now()))
     yield assembler.take(flush=True)
 
 

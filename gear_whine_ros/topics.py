@@ -320,12 +320,13 @@ SENSOR_BLOCK = TopicSpec(
     "(transport.SENSOR_COLUMNS)",
     per_tick=False,
 )
-APPLIED_BLOCK = TopicSpec(
-    "/drive/applied_block",
+RECORD_BLOCK = TopicSpec(
+    "/rig/record_block",
     "std_msgs/msg/Float64MultiArray",
     None,
-    "what the motor applied from each row's time on: time, steady_torque, torque_ripple, "
-    "drive_torque [N m], one row per sample",
+    "for the recorder, every transport: the sensor block's columns plus what the motor "
+    "applied from each sample on, steady_torque, torque_ripple, drive_torque [N m] "
+    "(transport.RECORD_COLUMNS), once the commands answering the block are known",
     per_tick=False,
 )
 RIPPLE_COEFFICIENTS = TopicSpec(
@@ -336,6 +337,14 @@ RIPPLE_COEFFICIENTS = TopicSpec(
     "phase_joint, phase_teeth, limit [N m], gain, order, w_cos, w_sin [N m]",
     per_tick=False,
 )
+FXLMS_COEFFICIENTS = TopicSpec(
+    "/fxlms/coefficients",
+    "std_msgs/msg/Float64MultiArray",
+    None,
+    "blocks, with a drive over CAN: what the FxLMS commanded, laid out as "
+    "/drive/ripple_coefficients (the drive gets it as frames)",
+    per_tick=False,
+)
 RIPPLE_SAMPLES = TopicSpec(
     "/drive/ripple_samples",
     "std_msgs/msg/Float64MultiArray",
@@ -344,8 +353,8 @@ RIPPLE_SAMPLES = TopicSpec(
     "its time on: time, torque_ripple [N m]",
     per_tick=False,
 )
-TRANSPORT_TOPICS: tuple[TopicSpec, ...] = (SENSOR_BLOCK, APPLIED_BLOCK, RIPPLE_COEFFICIENTS,
-                                           RIPPLE_SAMPLES)
+TRANSPORT_TOPICS: tuple[TopicSpec, ...] = (SENSOR_BLOCK, RECORD_BLOCK, RIPPLE_COEFFICIENTS,
+                                           RIPPLE_SAMPLES, FXLMS_COEFFICIENTS)
 
 
 def transport_topics_markdown_table() -> str:

@@ -28,8 +28,10 @@ round(time * 1e9), as the plant computes its stamps.
 
 * /rig/sensor_block, rows "sample": `time` = the sample instant, then the sampled
   sensors and the mesh ground truth (SENSOR_COLUMNS: the kernel's output row).
-* /drive/applied_block, rows "sample": what the motor applied from `time` on (the
-  start of each integrated period): steady torque T_s, ripple u, M_d = T_s + u [N m].
+* /rig/record_block, rows "sample": the same, plus what the motor applied from each
+  sample instant on: steady torque T_s, ripple u, M_d = T_s + u [N m]
+  (RECORD_COLUMNS); sent once the commands answering the block are known (with the
+  next block), for the recorder: the bag's ticks, whatever the transport.
 * /drive/ripple_coefficients, rows "order": from `time` on (the last sample of the
   block they answer) the motor applies u = clip(gain * sum_h w_cos cos(h phi) +
   w_sin sin(h phi), +-limit), phi = phase_teeth * angle of joint phase_joint
@@ -43,6 +45,7 @@ round(time * 1e9), as the plant computes its stamps.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -115,7 +118,8 @@ def _row_columns() -> tuple[str, ...]:
 
 ROW_COLUMNS = _row_columns()
 SENSOR_COLUMNS = ("time", *ROW_COLUMNS)
-APPLIED_COLUMNS = ("time", "steady_torque", "torque_ripple", "drive_torque")
+APPLIED = ("steady_torque", "torque_ripple", "drive_torque")
+RECORD_COLUMNS = (*SENSOR_COLUMNS, *APPLIED)
 COEFFICIENT_COLUMNS = ("time", "phase_joint", "phase_teeth", "limit", "gain", "order",
                        "w_cos", "w_sin")
 RIPPLE_SAMPLE_COLUMNS = ("time", "torque_ripple")
@@ -151,28 +155,33 @@ def coefficient_rows(ripple: HarmonicRipple) -> np.ndarray:
 
 
 def harmonic_from_rows(rows: np.ndarray) -> HarmonicRipple:
-    """Read and check a /drive/ripple_coefficients message; ValueError says what is wrong."""
+    """Read and check a /drive/ripple_coefficients message; ValueError says what is wrong.
+
+    Checked with plain floats: a block's command is a handful of numbers, and the
+    plant reads one per block.
+    """
     rows = np.asarray(rows, dtype=float)
     if rows.ndim != 2 or rows.shape[1] != len(COEFFICIENT_COLUMNS) or len(rows) == 0:
         raise ValueError(f"need (orders, {len(COEFFICIENT_COLUMNS)}) rows, got {rows.shape}")
-    if not np.all(np.isfinite(rows)):
-        raise ValueError("non-finite value")
-    if np.any(rows[:, :5] != rows[0, :5]):
+    table = rows.tolist()
+    head = table[0][:5]
+    if any(row[:5] != head for row in table):
         raise ValueError("time, phase_joint, phase_teeth, limit, gain differ between rows")
-    time, joint, teeth, limit, gain = (float(v) for v in rows[0, :5])
-    orders = rows[:, 5]
+    if not all(math.isfinite(v) for row in table for v in row):
+        raise ValueError("non-finite value")
+    time, joint, teeth, limit, gain = head
+    orders = [row[5] for row in table]
     if joint not in range(len(JOINT_NAMES)):
         raise ValueError(f"phase_joint {joint:g} is not a joint index 0-{len(JOINT_NAMES) - 1}")
     if not (teeth.is_integer() and 1 <= teeth <= MAX_TEETH):
         raise ValueError(f"phase_teeth {teeth:g} is not a tooth count 1-{MAX_TEETH}")
     if not (limit > 0 and time >= 0 and 0.0 <= gain <= 1.0):
         raise ValueError("need limit > 0, time >= 0 and gain in [0, 1]")
-    if not (np.all(orders == np.round(orders)) and np.all((orders >= 1) & (orders <= MAX_ORDER))
-            and len(set(orders.tolist())) == len(orders)):
+    if not (all(h.is_integer() and 1 <= h <= MAX_ORDER for h in orders)
+            and len(set(orders)) == len(orders)):
         raise ValueError(f"orders must be distinct integers 1-{MAX_ORDER}")
-    weights = np.empty(2 * len(rows))
-    weights[0::2], weights[1::2] = rows[:, 6], rows[:, 7]
-    return HarmonicRipple(time, orders.astype(np.int64), weights, int(joint), teeth, gain,
+    return HarmonicRipple(time, np.array(orders, dtype=np.int64),
+                          np.ascontiguousarray(rows[:, 6:8]).ravel(), int(joint), teeth, gain,
                           limit)
 
 
@@ -201,3 +210,36 @@ def held_stamp(ripple: HeldRipple) -> int:
 def sensor_rows(times: Sequence[float] | np.ndarray, rows: np.ndarray) -> np.ndarray:
     """A sensor block's data: the time column before the kernel's output rows."""
     return np.column_stack([np.asarray(times, dtype=float), rows])
+
+
+class RecordJoiner:
+    """A block's samples joined with the torques applied from each of its ticks on.
+
+    Integrating a block gives its rows and what was applied from the start of each of
+    its periods: the ticks before its samples, by one. The torque applied from a
+    block's last sample on is known only once the next block starts, so a block's
+    record comes out with the next one (`add`), the run's last with `close`.
+    """
+
+    def __init__(self) -> None:
+        self.pending: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def add(self, times: np.ndarray, rows: np.ndarray, applied: np.ndarray
+            ) -> np.ndarray | None:
+        """A block just integrated: sample `times` [s], its rows, applied (n, 3) from the
+        start of each period; the previous block's record (RECORD_COLUMNS) if any."""
+        out = self._joined(applied[0]) if self.pending is not None else None
+        self.pending = (np.asarray(times, dtype=float), rows.copy(), applied[1:].copy())
+        return out
+
+    def close(self, applied_now: tuple[float, float, float]) -> np.ndarray | None:
+        """The last block's record, with what the last commands apply from its end on."""
+        if self.pending is None:
+            return None
+        out = self._joined(np.asarray(applied_now, dtype=float))
+        self.pending = None
+        return out
+
+    def _joined(self, last_applied: np.ndarray) -> np.ndarray:
+        times, rows, applied = self.pending
+        return np.column_stack([times, rows, np.vstack([applied, last_applied])])

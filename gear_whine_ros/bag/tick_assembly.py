@@ -1,16 +1,13 @@
-"""Per-tick bag records from blocks: sensor rows, applied torques and weights, paired.
+"""Per-tick bag records from record blocks and the FxLMS weights, in order.
 
-The plant sends the sampled rows of ticks k..k+n-1 and, separately, what the motor
-applied from each of ticks k-1..k+n-2 on (the torques that answer a block are known
-only after it): tick k of the bag needs both. `TickAssembler` pairs them by stamp as
-they come (in order per stream, the streams in any order relative to each other) and
-hands out the ticks that are complete; a tick that one stream skipped is counted as
-lost once the other stream has passed it. FxLMS weights, stamped with the tick they
-follow, come from another node and may arrive after that tick: ticks are handed out
-`hold_ns` behind the newest complete one, and weights later than that are counted
-as lost. The offline runner and the recorder node
-build their bags through it, so both hold the same records for the same blocks.
-`tick_batch` is the one mapping from a kernel row to the bag's topics.
+The plant's record blocks (transport.RECORD_COLUMNS: a tick's kernel row and what was
+applied from it on) come in order; the FxLMS weights, stamped with the tick they
+follow, come from another node and may arrive after that tick. `TickAssembler` hands
+out the ticks `hold_ns` behind the newest one (with the weights that belong to them),
+counts weights that came later than that, and ticks skipped in the blocks (a block
+lost on its way). The offline runner and the recorder node build their bags through
+it, so both hold the same records for the same blocks; `tick_batch` is the one
+mapping from a kernel row to the bag's topics.
 """
 
 from __future__ import annotations
@@ -32,7 +29,7 @@ class Ticks:
     stamps: np.ndarray  # (N,) int64
     rows: np.ndarray  # (N, N_OUT)
     applied: np.ndarray  # (N, 3) [N m]
-    weights_stamps: np.ndarray  # (M,) int64, within the ticks' stamps
+    weights_stamps: np.ndarray  # (M,) int64, among the ticks' stamps
     weights: np.ndarray  # (M, K)
 
     def __len__(self) -> int:
@@ -66,17 +63,22 @@ def ticks_batch(ticks: Ticks, with_weights: bool) -> TickBatch:
     return tick_batch(ticks.stamps, ticks.rows, a[:, 0], a[:, 1], a[:, 2], *weights)
 
 
+def record_stamps(times: np.ndarray) -> np.ndarray:
+    """Stamps [ns] of a block's time column [s] (transport.stamp_ns for each)."""
+    return np.round(np.asarray(times) * 1e9).astype(np.int64)
+
+
 class _Stream:
-    """Blocks of one kind, in stamp order: (stamps, values) pieces."""
+    """Rows of one kind in stamp order: (stamps, values) pieces."""
 
     def __init__(self, width: int) -> None:
         self.stamps: list[np.ndarray] = []
         self.values: list[np.ndarray] = []
         self.width = width
-        self.last = -1  # [ns] the latest stamp seen
+        self.last = -1  # [ns] the latest stamp taken in
 
-    def add(self, stamps: np.ndarray, values: np.ndarray) -> None:
-        """Append a copy of a block (the caller may reuse its arrays)."""
+    def add(self, stamps: np.ndarray, values: np.ndarray) -> int:
+        """Append a copy (the caller may reuse its arrays); how many were new."""
         stamps = np.asarray(stamps, dtype=np.int64)
         values = np.asarray(values, dtype=np.float64).reshape(len(stamps), self.width)
         if len(stamps) and stamps[0] <= self.last:  # a repeat or an older block: already had
@@ -86,6 +88,7 @@ class _Stream:
             self.stamps.append(stamps.copy())
             self.values.append(values.copy())
             self.last = int(stamps[-1])
+        return len(stamps)
 
     def take(self, upto: int) -> tuple[np.ndarray, np.ndarray]:
         """Everything up to the stamp `upto`; the rest stays."""
@@ -99,27 +102,29 @@ class _Stream:
 
 
 class TickAssembler:
-    """Pairs sensor rows and applied torques by tick; see the module docstring."""
+    """Ticks and their weights, handed out in order; see the module docstring."""
 
-    def __init__(self, n_weights: int = 0, hold_ns: int = 0) -> None:
+    def __init__(self, n_weights: int = 0, hold_ns: int = 0, period_ns: int = 0) -> None:
         self.hold_ns = hold_ns
-        self.sensors = _Stream(kn.N_OUT)
-        self.applied = _Stream(3)
+        self.period_ns = period_ns  # between ticks, to count skipped ones (0: don't)
+        self.ticks = _Stream(kn.N_OUT + 3)
         self.weights = _Stream(max(n_weights, 1))
         self.n_weights = n_weights
-        self.first = -1  # [ns] the first tick with rows, stamps of applied before it unused
-        self.lost_sensors = 0  # ticks with applied torques but no rows
-        self.lost_applied = 0  # ticks with rows but no applied torques
         self.written = -1  # [ns] the last tick handed out
+        self.lost_ticks = 0  # ticks missing between the blocks taken in
         self.lost_weights = 0  # weights that came after their tick was handed out
 
-    def add_sensors(self, stamps: np.ndarray, rows: np.ndarray) -> None:
-        if self.first < 0 and len(stamps):
-            self.first = int(stamps[0])
-        self.sensors.add(stamps, rows)
+    @property
+    def complete(self) -> int:
+        """[ns] the latest tick taken in (-1 before the first)."""
+        return self.ticks.last
 
-    def add_applied(self, stamps: np.ndarray, applied: np.ndarray) -> None:
-        self.applied.add(stamps, applied)
+    def add_ticks(self, stamps: np.ndarray, rows: np.ndarray, applied: np.ndarray) -> None:
+        stamps = np.asarray(stamps, dtype=np.int64)
+        if self.period_ns and self.ticks.last >= 0 and len(stamps):
+            gap = round((int(stamps[0]) - self.ticks.last) / self.period_ns) - 1
+            self.lost_ticks += max(gap, 0)
+        self.ticks.add(stamps, np.column_stack([rows, applied]))
 
     def expect_weights(self, n: int) -> None:
         """Weights of n columns will come (a recorder learns n from the first message)."""
@@ -136,27 +141,14 @@ class TickAssembler:
             return
         self.weights.add(np.array([stamp]), np.asarray(weights)[None, :])
 
-    @property
-    def complete(self) -> int:
-        """[ns] the latest tick both streams have reached (-1 before the first)."""
-        return min(self.sensors.last, self.applied.last)
-
     def take(self, flush: bool = False) -> Ticks:
-        """The complete ticks so far (all of them with `flush`: nothing more will come)."""
-        upto = (max(self.sensors.last, self.applied.last) if flush
-                else self.complete - self.hold_ns)
-        s_stamps, rows = self.sensors.take(upto)
-        a_stamps, applied = self.applied.take(upto)
-        a_keep = a_stamps >= self.first  # torques applied before the first sample (t = 0)
-        a_stamps, applied = a_stamps[a_keep], applied[a_keep]
-        common, i_s, i_a = np.intersect1d(s_stamps, a_stamps, assume_unique=True,
-                                          return_indices=True)
-        self.lost_applied += len(s_stamps) - len(common)
-        self.lost_sensors += len(a_stamps) - len(common)
-        last = int(common[-1]) if len(common) else self.written
+        """The ticks `hold_ns` behind the newest (all of them with `flush`)."""
+        upto = self.ticks.last if flush else self.ticks.last - self.hold_ns
+        stamps, values = self.ticks.take(upto)
+        last = int(stamps[-1]) if len(stamps) else self.written
         w_stamps, w = self.weights.take(max(last, upto))
-        inside = np.isin(w_stamps, common)  # weights of a lost tick have no place
+        inside = np.isin(w_stamps, stamps)  # weights of a lost tick have no place
         self.lost_weights += int(np.count_nonzero(~inside))
-        w_stamps, w = w_stamps[inside], w[inside]
         self.written = max(self.written, last)
-        return Ticks(common, rows[i_s], applied[i_a], w_stamps, w[:, : self.n_weights])
+        return Ticks(stamps, values[:, : kn.N_OUT], values[:, kn.N_OUT :],
+                     w_stamps[inside], w[inside][:, : self.n_weights])

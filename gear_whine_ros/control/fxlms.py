@@ -223,6 +223,11 @@ def fxlms_update(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.n
     return y
 
 
+def weight_fields(harmonics: tuple[int, ...] | np.ndarray) -> tuple[str, ...]:
+    """Labels of the weights of these harmonics (/fxlms/weights): w_cos_1, w_sin_1, ..."""
+    return tuple(f"w_{kind}_{int(h)}" for h in harmonics for kind in ("cos", "sin"))
+
+
 @kernel_jit
 def fxlms_block(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.ndarray,
                 tim: np.ndarray, w: np.ndarray, s: np.ndarray, theta_g: np.ndarray,
@@ -316,7 +321,7 @@ class FxlmsController:
 
     def weight_fields(self) -> tuple[str, ...]:
         """Labels of the weights, e.g. for /fxlms/weights: w_cos_1, w_sin_1, ..."""
-        return tuple(f"w_{kind}_{h}" for h in self.config.harmonics for kind in ("cos", "sin"))
+        return weight_fields(self.config.harmonics)
 
     def update(self, theta_g: float, speed_g: float, error: float) -> float:
         """New torque ripple y [N m] from the encoder angle and speed and the error sample."""

@@ -1,9 +1,9 @@
 """What the plant node publishes, and when (the node's loops say what; this says how).
 
-* The sensor and applied-torque blocks (/rig/sensor_block, /drive/applied_block): in
-  blocks transport the controllers' input and the recorder's; with samples transport
-  the recorder's only, gathered over block_size ticks, so the recorder takes two
-  messages per block whatever the transport.
+* /rig/sensor_block: in blocks transport the controllers' input.
+* /rig/record_block (the samples and the torques applied from each on): the
+  recorder's input in every transport, one message per block (with samples transport
+  gathered over block_size ticks), sent once the commands answering it are known.
 * The per-sample topics (topics.SENSOR_TOPICS and /drive/torque): every tick with
   samples transport, at the monitor rate (a block's last sample) with blocks; each only
   while somebody subscribes to it (the count is refreshed every REFRESH s), so an
@@ -26,8 +26,8 @@ from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.runtime import qos
 from gear_whine_ros.ros.wire import SENSOR_TOPICS, TickWire
-from gear_whine_ros.topics import APPLIED_BLOCK, DRIVE_TORQUE, SENSOR_BLOCK, TOPICS_BY_NAME
-from gear_whine_ros.transport import APPLIED_COLUMNS, SAMPLE_ROWS, SENSOR_COLUMNS
+from gear_whine_ros.topics import DRIVE_TORQUE, RECORD_BLOCK, SENSOR_BLOCK, TOPICS_BY_NAME
+from gear_whine_ros.transport import RECORD_COLUMNS, SAMPLE_ROWS, SENSOR_COLUMNS
 
 REFRESH = 0.2  # [s] wall clock between re-counts of a per-sample topic's subscribers
 PER_SAMPLE = (*SENSOR_TOPICS, DRIVE_TORQUE.name)
@@ -42,14 +42,14 @@ class PlantOutputs:
         self.clock_every = clock_every
         self.wire = TickWire()
         self.sensor_wire = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
-        self.applied_wire = BlockWire(SAMPLE_ROWS, APPLIED_COLUMNS)
+        self.record_wire = BlockWire(SAMPLE_ROWS, RECORD_COLUMNS)
         self.publishers = {name: node.create_publisher(
             messages.message_class(TOPICS_BY_NAME[name].msgtype), name,
             qos(TOPICS_BY_NAME[name])) for name in PER_SAMPLE}
         self.block_pub = node.create_publisher(Float64MultiArray, SENSOR_BLOCK.name,
                                                qos(SENSOR_BLOCK))
-        self.applied_pub = node.create_publisher(Float64MultiArray, APPLIED_BLOCK.name,
-                                                 qos(APPLIED_BLOCK))
+        self.record_pub = node.create_publisher(Float64MultiArray, RECORD_BLOCK.name,
+                                                qos(RECORD_BLOCK))
         self.clock_pub = node.create_publisher(Clock, "/clock", 10)
         self.watched: list[str] = []
         self.counted_at = -float("inf")
@@ -84,22 +84,23 @@ class PlantOutputs:
         if k % self.clock_every == 0:
             self.clock_pub.publish(Clock(clock=messages.stamp(stamp)))
 
+    def clock_passed(self, before: int, k: int, stamp: int) -> None:
+        """/clock at tick k [stamp] if ticks before+1..k passed a multiple of clock_every."""
+        if k // self.clock_every > before // self.clock_every:
+            self.clock_now(stamp)
+
     def clock_now(self, stamp: int) -> None:
         self.clock_pub.publish(Clock(clock=messages.stamp(stamp)))
 
     # ---------------------------------------------------------------- blocks
-    def blocks(self, times: np.ndarray, rows: np.ndarray, applied_times: np.ndarray,
-               applied: np.ndarray) -> None:
-        """A sensor block (rows sampled at `times`) and what was applied from
-        `applied_times` on (T_s, u, M_d)."""
+    def sensor_block(self, times: np.ndarray, rows: np.ndarray) -> None:
+        """The controllers' block: rows sampled at `times` [s]."""
         self.block_pub.publish(self.sensor_wire.encode(np.column_stack([times, rows])))
-        if len(applied_times):
-            self.applied_pub.publish(self.applied_wire.encode(
-                np.column_stack([applied_times, applied])))
 
-    def applied_only(self, time_s: float, values: tuple[float, float, float]) -> None:
-        """The torques applied from the last tick on (the run's end)."""
-        self.applied_pub.publish(self.applied_wire.encode(np.array([[time_s, *values]])))
+    def record(self, record: np.ndarray | None) -> None:
+        """A record block (RECORD_COLUMNS rows), if there is one."""
+        if record is not None:
+            self.record_pub.publish(self.record_wire.encode(record))
 
     def gather(self, time_s: float, row: np.ndarray, steady: float, ripple: float,
                drive: float) -> None:
@@ -113,7 +114,7 @@ class PlantOutputs:
         """samples transport: send the ticks gathered so far."""
         if not self.rows:
             return
-        times = np.array([t for t, _ in self.rows])
-        self.blocks(times, np.array([r for _, r in self.rows]), times,
-                    np.array([a[1:] for a in self.applied]))
+        self.record(np.column_stack([np.array([t for t, _ in self.rows]),
+                                     np.array([r for _, r in self.rows]),
+                                     np.array([a[1:] for a in self.applied])]))
         self.rows, self.applied = [], []
