@@ -195,9 +195,12 @@ def format_timing(s: dict[str, float]) -> str:
 
 
 def realtime_process(priority: int, cpu: int) -> list[str]:
-    """SCHED_FIFO at `priority` (0: no change) and this process pinned to `cpu` (-1: the
-    highest CPU it may use); what could not be done, one sentence each."""
+    """SCHED_FIFO at `priority` (0: no change) and pinned to `cpu` (-1: the highest CPU
+    it may use, -2: not pinned), for every thread of the process: the DDS threads that
+    take a publish's locks too, else one of them preempted by another process holds up
+    the loop (a priority inversion). What could not be done, one sentence each."""
     said = []
+    threads = _threads()
     if cpu != -2:
         try:
             allowed = sorted(os.sched_getaffinity(0))
@@ -205,16 +208,26 @@ def realtime_process(priority: int, cpu: int) -> list[str]:
             if target not in allowed:
                 said.append(f"no CPU affinity: CPU {target} is not one of {allowed}")
             elif len(allowed) > 1:
-                os.sched_setaffinity(0, {target})
+                for tid in threads:
+                    os.sched_setaffinity(tid, {target})
         except (AttributeError, OSError) as exc:
             said.append(f"no CPU affinity ({exc})")
     if priority:
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            for tid in threads:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
         except (AttributeError, OSError) as exc:
             said.append(f"no real-time priority ({exc}; needs root or CAP_SYS_NICE): blocks "
                         "may be late when the other nodes compete for the CPU")
     return said
+
+
+def _threads() -> list[int]:
+    """The ids of this process's threads (Linux), else just the calling one."""
+    try:
+        return [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]
 
 
 @contextlib.contextmanager
