@@ -126,17 +126,19 @@ class FxlmsNode(Node):
             Observer(warm).update_in_block(0.0, 0.0, 0.0, True)
         self.observer = Observer(self.controller) if observer else None
         drive = declare(self, DriveOptions, prefix="drive.")
-        self.sink = sink if sink is not None else make_sink(self, drive, rig.sensor_period,
-                                                            self.transport)
         self.weights_pub = self.create_publisher(Float64MultiArray, FXLMS_WEIGHTS.name,
                                                  qos(FXLMS_WEIGHTS))
         # The recorder's weights: in the coefficients answering each block (the topic
-        # sink with blocks), else in a report of them.
+        # sink with blocks), else in a report of them, created before the sink so that
+        # the graph sees it as soon as it sees the node's command topic.
+        topic_sink = isinstance(sink, TopicSink) if sink is not None else drive.sink == "topic"
         self.report = None
-        if not (self.transport.blocks and isinstance(self.sink, TopicSink)):
+        if not (self.transport.blocks and topic_sink):
             self.report = self.create_publisher(Float64MultiArray, FXLMS_COEFFICIENTS.name,
                                                 qos(FXLMS_COEFFICIENTS))
             self.report_wire = BlockWire(ORDER_ROWS, COEFFICIENT_COLUMNS)
+        self.sink = sink if sink is not None else make_sink(self, drive, rig.sensor_period,
+                                                            self.transport)
         self.pending: dict[int, _Tick] = {}
         self.ticks = 0
         self.bad_messages = 0
@@ -182,12 +184,15 @@ class FxlmsNode(Node):
         self.controller.update_block(theta, speed, error, first, self.enable_tick)
         if self.controller.invalid_samples > before:
             self._report_bad()
-        self.answer_block(first, first + len(rows) - 1, float(rows[-1, 0]))
+        self.answer_block(first, first + len(rows) - 1, float(rows[-1, 0]), theta[-1],
+                          speed[-1])
 
-    def answer_block(self, first: int, last: int, time_s: float) -> None:
-        """Blocks: the coefficients after ticks first..last, in force from `time_s`."""
+    def answer_block(self, first: int, last: int, time_s: float, angle: float,
+                     speed: float) -> None:
+        """Blocks: the coefficients after ticks first..last, in force from `time_s`, the
+        gear's angle and speed there (the sink's phase reference)."""
         command = self.controller.harmonic_ripple(time_s)
-        self.sink.send_harmonic(command)
+        self.sink.send_harmonic(command, float(angle), float(speed))
         self.ticks += last - first + 1
         self.publish_weights(first, last, command)
 
@@ -212,7 +217,8 @@ class FxlmsNode(Node):
             self.ticks += 1
             self.publish_weights(index, index, None, stamp)
         elif end:
-            self.answer_block(index - self.transport.block_size + 1, index, stamp * 1e-9)
+            self.answer_block(index - self.transport.block_size + 1, index, stamp * 1e-9,
+                              theta, speed)
 
     def on_encoder(self, data: bytes) -> None:
         read = self.encoder.read(data)

@@ -29,8 +29,10 @@ import time
 import can
 import canopen
 
+from gear_whine_ros.drive.drive_command import DriveCommand
 from gear_whine_ros.drive.ripple_guard import RippleGuard
 from gear_whine_ros.errors import InputFileError, ParameterError
+from gear_whine_ros.physics.motor import HarmonicRipple
 from gear_whine_ros.resources import config_dir
 
 EDS = config_dir() / "can" / "cia402_torque_drive.eds"
@@ -155,7 +157,8 @@ class Cia402Sink:
     """The FxLMS torque sink for a CiA 402 drive in cyclic synchronous torque."""
 
     def __init__(self, bus: can.BusABC, node_id: int, rated_torque: float,
-                 guard: RippleGuard, clock=time.monotonic, eds=EDS) -> None:
+                 guard: RippleGuard, clock=time.monotonic, eds=EDS,
+                 frame_period: float = 1e-4) -> None:
         if not (rated_torque > 0):
             raise ParameterError(f"rated torque {rated_torque!r} must be > 0 N m")
         self.rated, self.guard, self.clock = rated_torque, guard, clock
@@ -165,7 +168,7 @@ class Cia402Sink:
         self.node = canopen.BaseNode402(node_id, od)
         self.network.add_node(self.node)
         self.network.connect()
-        self.latest: float | None = None
+        self.command = DriveCommand(frame_period)
         self.sent = 0
         self.closed = False
         logging.getLogger("canopen").setLevel(logging.ERROR)  # its warnings: not the user's
@@ -192,15 +195,20 @@ class Cia402Sink:
         self.rpdo.transmit()
 
     def send(self, stamp_ns: int, torque: float) -> None:
-        self.latest = torque
+        self.command.torque(torque)
         self.guard.feed(self.clock())
+
+    def send_harmonic(self, ripple: HarmonicRipple, angle: float, speed: float) -> None:
+        now = self.clock()
+        self.command.harmonic(ripple, angle, speed, now)
+        self.guard.feed(now)
 
     def service(self, now: float | None = None) -> float:
         """Send the RPDO of `now`; returns the torque it carries [N m] (per mille steps)."""
         if self.closed:
             return 0.0
-        value = per_mille(self.guard.command(self.clock() if now is None else now,
-                                             self.latest), self.rated)
+        now = self.clock() if now is None else now
+        value = per_mille(self.guard.command(now, self.command.at(now)), self.rated)
         self._transmit(value)
         self.sent += 1
         return value * self.rated / PER_MILLE

@@ -20,8 +20,10 @@ from pathlib import Path
 import can
 import cantools
 
+from gear_whine_ros.drive.drive_command import DriveCommand
 from gear_whine_ros.drive.ripple_guard import RippleGuard
 from gear_whine_ros.errors import InputFileError, ParameterError
+from gear_whine_ros.physics.motor import HarmonicRipple
 from gear_whine_ros.resources import config_dir
 
 DBC = config_dir() / "can" / "odrive_cansimple.dbc"  # in the checkout, or share/ installed
@@ -140,7 +142,8 @@ class EmulatedOdrive:
 class OdriveSink:
     """The FxLMS torque sink for an ODrive: commands in, guarded CANSimple frames out.
 
-    `send(stamp_ns, torque)` takes a controller command (fresh inputs behind it);
+    `send(stamp_ns, torque)` takes a controller command (fresh inputs behind it),
+    `send_harmonic(ripple, angle, speed)` harmonic coefficients (drive.drive_command);
     `service(now)` sends one `Set_Input_Torque` frame with the guarded command and is
     called at the bus's frame rate by the node's timer (the drive's watchdog wants a
     steady stream, and the guard must fade out even when no command comes). `close()`
@@ -148,9 +151,9 @@ class OdriveSink:
     """
 
     def __init__(self, bus: can.BusABC, frames: OdriveFrames, guard: RippleGuard,
-                 clock=time.monotonic) -> None:
+                 clock=time.monotonic, frame_period: float = 1e-4) -> None:
         self.bus, self.frames, self.guard, self.clock = bus, frames, guard, clock
-        self.latest: float | None = None
+        self.command = DriveCommand(frame_period)
         self.sent = 0
         self.closed = False
         self.fault: str | None = None  # what the drive's heartbeat reported, once wrong
@@ -161,8 +164,13 @@ class OdriveSink:
         bus.send(frames.frame("Set_Axis_State", Axis_Requested_State=AXIS_CLOSED_LOOP))
 
     def send(self, stamp_ns: int, torque: float) -> None:
-        self.latest = torque
+        self.command.torque(torque)
         self.guard.feed(self.clock())
+
+    def send_harmonic(self, ripple: HarmonicRipple, angle: float, speed: float) -> None:
+        now = self.clock()
+        self.command.harmonic(ripple, angle, speed, now)
+        self.guard.feed(now)
 
     def watch_heartbeat(self) -> None:
         """Read the drive's heartbeats: an axis error, or the axis leaving closed loop once
@@ -184,7 +192,8 @@ class OdriveSink:
         if self.closed:
             return 0.0
         self.watch_heartbeat()
-        value = self.guard.command(self.clock() if now is None else now, self.latest)
+        now = self.clock() if now is None else now
+        value = self.guard.command(now, self.command.at(now))
         self.bus.send(self.frames.frame("Set_Input_Torque", Input_Torque=value))
         self.sent += 1
         return value

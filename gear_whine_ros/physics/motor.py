@@ -68,3 +68,13 @@ class MotorCommand:
     def __post_init__(self) -> None:
         if not all(math.isfinite(v) for v in (self.steady, self.fade0, self.fade_step)):
             raise ValueError("MotorCommand: steady torque and fade must be finite")
+
+
+def harmonic_value(ripple: HarmonicRipple, angle: float) -> float:
+    """The ripple at an angle of its phase joint [rad]: the formula the kernel
+    synthesises at every physics step (kernel._harmonic), for callers outside it."""
+    phase = ripple.teeth * angle
+    h = ripple.orders
+    u = ripple.gain * float(np.sum(ripple.weights[0::2] * np.cos(h * phase)
+                                   + ripple.weights[1::2] * np.sin(h * phase)))
+    return min(max(u, -ripple.limit), ripple.limit)

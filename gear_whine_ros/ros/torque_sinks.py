@@ -7,20 +7,25 @@ the one the node's `drive.*` parameters (drive.drive_options) ask for; the algor
 never changes, only this.
 
 CAN drive, emulated (`drive.emulated_drive`): the drive's far side shares the
-in-process virtual bus; frames follow the ticks (every `frame_every`-th tick, the
-drive holding each), and the torque the drive applies goes out on
-/drive/torque_ripple with the tick's stamp, so the plant node closes the loop over
-CAN. The guard runs on the stamps' time then (deterministic in lock-step).
+in-process virtual bus and the guard runs on the stamps' time (deterministic in
+lock-step). With samples transport the frames follow the ticks (every `frame_every`-th
+tick, the drive holding each) and the torque the drive applies goes out on
+/drive/torque_ripple with the tick's stamp; with blocks the frames of the next block
+go out at send_rate, each carrying the coefficients' ripple at its own time
+(drive.drive_command), and what the drive applies from each frame on goes out as one
+/drive/ripple_samples message per block. Either way the plant closes the loop over CAN.
 CAN drive, real: a wall-clock timer sends a frame every 1/send_rate s through the
-guard, which fades the ripple out when no fresh tick came within its watchdog.
+guard, which fades the ripple out when no fresh command came within its watchdog.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 from typing import Protocol
 
+import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -37,15 +42,16 @@ from gear_whine_ros.drive.odrive import (
     open_bus,
 )
 from gear_whine_ros.drive.ripple_guard import RippleGuard
-from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics.motor import HarmonicRipple
 from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.runtime import qos
 from gear_whine_ros.ros.wire import TickWire
-from gear_whine_ros.topics import RIPPLE_COEFFICIENTS, TORQUE_RIPPLE
+from gear_whine_ros.topics import RIPPLE_COEFFICIENTS, RIPPLE_SAMPLES, TORQUE_RIPPLE
 from gear_whine_ros.transport import (
     COEFFICIENT_COLUMNS,
     ORDER_ROWS,
+    RIPPLE_SAMPLE_COLUMNS,
+    SAMPLE_ROWS,
     Transport,
     coefficient_rows,
 )
@@ -57,8 +63,9 @@ class TorqueSink(Protocol):
     def send(self, stamp_ns: int, torque: float) -> None:
         """One controller command [N m] for the tick stamped `stamp_ns`."""
 
-    def send_harmonic(self, ripple: HarmonicRipple) -> None:
-        """The coefficients answering a block, in force from `ripple.time` on."""
+    def send_harmonic(self, ripple: HarmonicRipple, angle: float, speed: float) -> None:
+        """The coefficients answering a block, in force from `ripple.time` on, with its
+        last sample's angle [rad] and speed [rad/s] of the phase joint."""
 
     def close(self) -> None:
         """Leave the drive at zero ripple (shutdown, crash)."""
@@ -81,7 +88,7 @@ class TopicSink:
     def send(self, stamp_ns: int, torque: float) -> None:
         self.publisher.publish(self.wire.torque(TORQUE_RIPPLE.name, stamp_ns, torque))
 
-    def send_harmonic(self, ripple: HarmonicRipple) -> None:
+    def send_harmonic(self, ripple: HarmonicRipple, angle: float, speed: float) -> None:
         self.publisher.publish(self.coefficients.encode(coefficient_rows(ripple)))
 
     def close(self) -> None:
@@ -93,10 +100,15 @@ class TopicSink:
 class CanDriveSink:
     """FxLMS commands to a drive over CAN through the RippleGuard (ODrive or CiA 402)."""
 
-    def __init__(self, node: Node, options: DriveOptions, tick_period: float) -> None:
+    def __init__(self, node: Node, options: DriveOptions, tick_period: float,
+                 transport: Transport) -> None:
         self.options = options
         self.period = tick_period
+        self.blocks = transport.blocks
+        self.block_period = tick_period * transport.control_block
         self.frame_every = options.frame_every(tick_period)
+        self.frame_period = (1.0 / options.send_rate if self.blocks
+                             else self.frame_every * tick_period)
         emulated = options.emulated_drive
         self.now = 0.0  # [s] the guard's clock: the stamps' time with the emulated drive
         clock = (lambda: self.now) if emulated else time.monotonic
@@ -108,22 +120,28 @@ class CanDriveSink:
         self.bus = open_bus(options.interface, options.channel)
         self.drive = None
         # Its own watchdog (the firmware's): longer than the guard's fade and a frame.
-        watchdog = options.guard().stop_time + 2 * self.frame_every * tick_period
+        watchdog = options.guard().stop_time + 2 * self.frame_period
         described = Path(options.dbc) if options.dbc else None
         if options.sink == "odrive":
             frames = OdriveFrames(options.node_id, load_dbc(described or DBC))
             if emulated:
                 self.drive = EmulatedOdrive(self.drive_bus, frames, watchdog=watchdog)
-            self.sink = OdriveSink(self.bus, frames, self.guard, clock=clock)
+            self.sink = OdriveSink(self.bus, frames, self.guard, clock=clock,
+                                   frame_period=self.frame_period)
         else:
             if emulated:
                 self.drive = EmulatedCia402(self.drive_bus, options.node_id,
                                             options.rated_torque)
             self.sink = Cia402Sink(self.bus, options.node_id, options.rated_torque, self.guard,
-                                   clock=clock, eds=described or EDS)
+                                   clock=clock, eds=described or EDS,
+                                   frame_period=self.frame_period)
             self.setup_frames = self.drive.rpdos if emulated else 0
         self.publisher = self.timer = None
-        if emulated:
+        if emulated and self.blocks:
+            self.publisher = node.create_publisher(Float64MultiArray, RIPPLE_SAMPLES.name,
+                                                   qos(RIPPLE_SAMPLES))
+            self.samples_wire = BlockWire(SAMPLE_ROWS, RIPPLE_SAMPLE_COLUMNS)
+        elif emulated:
             self.publisher = node.create_publisher(WrenchStamped, TORQUE_RIPPLE.name,
                                                    qos(TORQUE_RIPPLE))
             self.wire = TickWire()
@@ -175,6 +193,26 @@ class CanDriveSink:
             self.sink.service(self.now)
         self.publisher.publish(self.wire.torque(TORQUE_RIPPLE.name, stamp_ns, self._applied()))
 
+    def send_harmonic(self, ripple: HarmonicRipple, angle: float, speed: float) -> None:
+        if self.drive is None:
+            self.sink.send_harmonic(ripple, angle, speed)
+            return
+        start = ripple.time
+        self.now = start
+        self.sink.send_harmonic(ripple, angle, speed)
+        # The next block's frames, at the multiples of the frame period within it; the
+        # drive holds the last frame's torque until the first.
+        first = math.ceil(start / self.frame_period - 1e-9)
+        last = math.ceil((start + self.block_period) / self.frame_period - 1e-9)
+        times = [k * self.frame_period for k in range(first, last)]
+        rows = [] if times and times[0] <= start + 1e-12 else [(start, self._applied())]
+        for t in times:
+            self.now = t
+            self.sink.service(t)
+            rows.append((max(t, start), self._applied()))
+        self.now = start
+        self.publisher.publish(self.samples_wire.encode(np.array(rows)))
+
     def close(self) -> None:
         """Zero torque, then the drive's idle state (also after an error); buses closed."""
         if self.timer is not None:
@@ -193,7 +231,4 @@ def make_sink(node: Node, options: DriveOptions, tick_period: float,
     transport = transport or Transport()
     if options.sink == "topic":
         return TopicSink(node, transport.blocks)
-    if transport.blocks:
-        raise ParameterError(f"drive.sink {options.sink!r} takes samples transport "
-                             "(transport:=samples)")
-    return CanDriveSink(node, options, tick_period)
+    return CanDriveSink(node, options, tick_period, transport)
