@@ -15,7 +15,7 @@ from typing import Any
 
 from gear_whine_ros.config import ROS_PARAMETERS, load_parameter_file
 from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
-from gear_whine_ros.control.pid import PidGains
+from gear_whine_ros.control.pid import PidGains, check_loop_rate
 from gear_whine_ros.drive.drive_options import DriveOptions
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics.parameters import RigParameters
@@ -136,6 +136,7 @@ def validate(controller: str, params: dict[str, dict[str, Any]]) -> GraphSetup:
         raise ParameterError(f"plant_node parameter 'fxlms' = {options.fxlms} does not match "
                              f"controller {controller}")
     gains = PidGains.from_mapping(_pick(params["pid_node"], PidGains), origin="pid_node")
+    check_loop_rate(gains, rig.motor_side_inertia, rig.sensor_period * transport.control_block)
     fxlms = None
     if controller != "none":
         values = dict(_pick(params["fxlms_node"], FxlmsConfig))

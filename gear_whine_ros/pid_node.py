@@ -22,7 +22,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from gear_whine_ros.control.pid import PidGains, PidSpeedController
+from gear_whine_ros.control.pid import PidGains, PidSpeedController, check_loop_rate
 from gear_whine_ros.physics.geometry import gear_geometry
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.ros.block_wire import BlockWire
@@ -47,6 +47,7 @@ class PidNode(Node):
         target = 2.0 * math.pi * rig.mesh_frequency / rig.teeth_gear
         self.block = self.transport.control_block
         period = rig.sensor_period * self.block
+        check_loop_rate(gains, rig.motor_side_inertia, period)
         self.pid = PidSpeedController(gains, target, period)
         # Compile (or load) the update now, before the node appears on the graph: a
         # first tick that waits seconds for numba would look like a silent node.

@@ -95,7 +95,7 @@ class RecorderNode(Node):
         self.assembler = TickAssembler(hold_ns=round(HOLD * 1e9))
         self.record_wire = BlockWire(SAMPLE_ROWS, RECORD_COLUMNS)
         self.coefficient_wire = BlockWire(ORDER_ROWS, COEFFICIENT_COLUMNS)
-        self.chunk_closed_at = time.monotonic()
+        self.chunk_closed_at = self.taken_at = time.monotonic()
         self.latest_stamp = 0
         self.timing: deque[tuple[int, bytes]] = deque()  # written once their tick is
         self.malformed: dict[str, int] = {}
@@ -186,6 +186,7 @@ class RecorderNode(Node):
         try:
             while not stopped():
                 if self.take():
+                    self.taken_at = time.monotonic()
                     self.update_progress()
                     if self.ready():
                         self.write()
@@ -194,7 +195,9 @@ class RecorderNode(Node):
                 # and messages arriving meanwhile queue in DDS, which drops beyond its
                 # buffers and resends only after a heartbeat).
                 if time.monotonic() - self.chunk_closed_at >= self.chunk_period:
-                    self.write()
+                    # Quiet for a while: no weights can still be on their way to the held
+                    # ticks, so every tick goes into the chunk (a killed recorder keeps it).
+                    self.write(flush=time.monotonic() - self.taken_at >= QUIET)
                     self.writer.close_chunk()
                     self.chunk_closed_at = time.monotonic()
                 spin(POLL)  # this node's own events (parameters, clock), or a short wait

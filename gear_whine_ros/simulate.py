@@ -22,7 +22,7 @@ from gear_whine_ros.bag.tick_assembly import TickAssembler, Ticks, record_stamps
 from gear_whine_ros.block_loop import BlockLoop
 from gear_whine_ros.closed_loop import ClosedLoop
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
-from gear_whine_ros.control.pid import PidGains, PidSpeedController
+from gear_whine_ros.control.pid import PidGains, PidSpeedController, check_loop_rate
 from gear_whine_ros.control.secondary_path import SecondaryPath
 from gear_whine_ros.errors import InputFileError, ParameterError
 from gear_whine_ros.physics import kernel as kn
@@ -177,6 +177,7 @@ def simulate(
     plant = Plant(params)
     check_pid_can_hold(plant, gains)
     ticks = run_ticks(duration, plant.period, transport)
+    check_loop_rate(gains, params.motor_side_inertia, plant.period * transport.control_block)
     pid = PidSpeedController(gains, plant.target_gear_speed,
                              plant.period * transport.control_block)
     if params.start == "feedforward":

@@ -60,7 +60,7 @@ def test_later_files_win(tmp_path: Path) -> None:
 def test_nodes_that_disagree_on_the_rig_are_refused(tmp_path: Path) -> None:
     extra = _file(tmp_path, "plant_node:\n  ros__parameters:\n    load_torque: 12.5\n")
     params = load_graph_parameters((*parameter_files("B"), extra))
-    with pytest.raises(ParameterError, match=r"disagree on the rig parameter.*load_torque"):
+    with pytest.raises(ParameterError, match=r"disagree on the parameter.*load_torque"):
         validate("B", params)
 
 

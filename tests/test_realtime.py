@@ -61,17 +61,19 @@ def test_timing_counts_misses_and_percentiles() -> None:
     s = TimingStats(period=1e-3)
     for k in range(100):
         due = k * 1e-3
-        late = 1.5e-3 if k == 50 else 1e-5  # one tick finishes after the next is due
+        late = 1.5e-3 if k == 50 else 1e-5  # one block finishes after the next is due
+        # Every other block runs on a command one block old: it missed its block.
         s.tick(due, due + late, due + late + 2e-4, age=0.0 if k % 2 else 1.0)
         s.answer(3e-4)
     out = s.summary()
-    assert out["ticks"] == 100 and out["deadline_misses"] == 1
+    assert out["blocks"] == 100 and out["deadline_misses"] == 1
     assert out["miss_fraction"] == pytest.approx(0.01)
     assert out["jitter_p50_us"] == pytest.approx(10.0)
     assert out["jitter_max_us"] == pytest.approx(1500.0)
-    assert out["tick_work_p50_us"] == pytest.approx(200.0)
-    assert out["command_age_p50_ticks"] == pytest.approx(0.5)
+    assert out["block_work_p50_us"] == pytest.approx(200.0)
+    assert out["command_age_p50_blocks"] == pytest.approx(0.5)
+    assert out["late_commands"] == 50 and out["late_command_fraction"] == pytest.approx(0.5)
     assert out["latency_p99_us"] == pytest.approx(300.0)
     window = s.window()
-    assert window["ticks"] == 100
-    assert s.window()["ticks"] == 0  # nothing new since
+    assert window["blocks"] == 100
+    assert s.window()["blocks"] == 0  # nothing new since

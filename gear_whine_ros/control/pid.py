@@ -110,6 +110,26 @@ def pid_update(c: np.ndarray, s: np.ndarray, speed: float) -> float:
     return s[S_OUTPUT]
 
 
+LOOP_RATE_PER_CROSSOVER = 20.0  # control rate / crossover at least: 18 deg of lag at it
+
+
+def speed_loop_crossover(gains: PidGains, inertia: float) -> float:
+    """[Hz] the speed loop's crossover, K_p / (2 pi J), J the inertia it drives [kg m^2]."""
+    return gains.kp / (2.0 * math.pi * inertia)
+
+
+def check_loop_rate(gains: PidGains, inertia: float, period: float) -> None:
+    """Refuse a control period too long for the gains: one period of delay at the
+    crossover costs 360 f_c T degrees of phase, and the loop rings, then runs away."""
+    crossover = speed_loop_crossover(gains, inertia)
+    if crossover * LOOP_RATE_PER_CROSSOVER * period > 1.0:
+        raise ParameterError(
+            f"the speed loop runs at {1.0 / period:g} Hz, too slow for its crossover of "
+            f"{crossover:.3g} Hz (kp {gains.kp:g}): it needs "
+            f"{LOOP_RATE_PER_CROSSOVER * crossover:.3g} Hz or more (a higher sensor_rate, a "
+            "smaller block_size, or a lower kp)")
+
+
 @kernel_jit
 def mean_speed(speeds: np.ndarray) -> float:
     """The speed over a block [rad/s]: the mean of its period-mean speeds, summed in order

@@ -166,6 +166,14 @@ class RigParameters:
         return 1.0 / self.sensor_rate
 
     @property
+    def motor_side_inertia(self) -> float:
+        """[kg m^2] the rig's inertia as the motor feels it, the gears' ratio squared
+        reflecting the driven side: J_d + J_g + (J_p + J_L) (z_g / z_p)^2."""
+        ratio = self.teeth_gear / self.teeth_pinion
+        return (self.inertia_drive + self.inertia_gear
+                + (self.inertia_pinion + self.inertia_load) * ratio**2)
+
+    @property
     def substeps(self) -> int:
         """RK4 steps per sensor period: the step is reduced, never enlarged, to divide it."""
         return max(1, math.ceil(self.sensor_period / self.time_step * (1.0 - 1e-12)))

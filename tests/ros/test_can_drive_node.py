@@ -1,6 +1,7 @@
 """fxlms_node with `drive.sink: odrive` and a real (not emulated) drive: the frames on the
 bus, read by an independent listener, stay finite and limited, fade to zero when the
-inputs stop or the controller is disabled at run time, and end at zero, then IDLE."""
+inputs stop or the controller is disabled at run time, and end at zero, then IDLE; in
+both transports (a torque per tick, or frames from the coefficients of each block)."""
 
 from __future__ import annotations
 
@@ -13,15 +14,12 @@ import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.serialization import serialize_message
-from sensor_msgs.msg import Imu, JointState
 
 from gear_whine_ros.drive.odrive import AXIS_IDLE, DBC, open_bus
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.fxlms_node import FxlmsNode
-from gear_whine_ros.ros import messages
-from gear_whine_ros.topics import JOINT_NAMES
 from tests.ros.ros_domain import ros_domain
+from tests.ros.sensor_blocks import sensor_block
 
 DOMAIN_ID = 174
 SPEED = 2 * math.pi * 200 / 70
@@ -34,18 +32,11 @@ def context():
         yield
 
 
-def _tick(node: FxlmsNode, k: int) -> None:
-    """Tick k's encoder and error messages, serialized, straight into the node."""
-    stamp = 100_000 * (k + 1)
-    theta = SPEED * stamp * 1e-9
-    joints = JointState(name=list(JOINT_NAMES), position=[0.0, theta, 0.0, 0.0],
-                        velocity=[SPEED, SPEED, 0.0, 0.0])
-    joints.header.stamp = messages.stamp(stamp)
-    acc = Imu()
-    acc.header.stamp = messages.stamp(stamp)
-    acc.linear_acceleration.y = math.cos(70 * theta)
-    node.on_encoder(serialize_message(joints))
-    node.on_error(serialize_message(acc))
+def _block(node: FxlmsNode, k: int, size: int) -> None:
+    """The sensor block of ticks k + 1..k + size, serialized, straight into the node."""
+    theta = SPEED * np.arange(k + 1, k + size + 1) * 1e-4
+    node.on_block(sensor_block(k + 1, position_gear=theta, velocity_gear=np.full(size, SPEED),
+                               gear_bearing_accel_y=np.cos(70 * theta)))
 
 
 def _torques(listener) -> list[tuple[float, str, float]]:
@@ -59,10 +50,13 @@ def _torques(listener) -> list[tuple[float, str, float]]:
     return out
 
 
-def test_frames_are_limited_fade_on_stale_input_and_disable_and_end_at_zero(context) -> None:
+@pytest.mark.parametrize("transport, size", [("samples", 1), ("blocks", 10)])
+def test_frames_are_limited_fade_on_stale_input_and_disable_and_end_at_zero(
+        context, transport: str, size: int) -> None:
     channel = f"node-{uuid.uuid4()}"
     listener = open_bus("virtual", channel)  # open first: it hears every frame
     node = FxlmsNode(parameter_overrides=[
+        Parameter("transport", value=transport),
         Parameter("control_start", value=0.0), Parameter("drive.sink", value="odrive"),
         Parameter("drive.emulated_drive", value=False), Parameter("drive.channel", value=channel),
         Parameter("drive.send_rate", value=RATE), Parameter("drive.watchdog", value=WATCHDOG),
@@ -74,9 +68,10 @@ def test_frames_are_limited_fade_on_stale_input_and_disable_and_end_at_zero(cont
         def run(seconds: float, feeding: bool) -> None:
             end = time.monotonic() + seconds
             while time.monotonic() < end:
-                if feeding:
-                    _tick(node, run.k)
+                if feeding:  # a tick per step, in blocks: the same simulated time
                     run.k += 1
+                    if run.k % size == 0:
+                        _block(node, run.k - size, size)
                 ex.spin_once(timeout_sec=0.0005)
         run.k = 0
         run(0.4, feeding=True)

@@ -41,6 +41,7 @@ from gear_whine_ros.topics import (
     JOINT_NAMES,
     TORQUE_RIPPLE,
 )
+from gear_whine_ros.transport import Transport
 from tests.ros.ros_domain import ros_domain
 
 DOMAIN_ID = 205
@@ -50,12 +51,13 @@ FIRST, TICKS = 2000, 600  # the ticks replayed: 0.2-0.26 s of the bag
 STARTUP = 60.0  # [s] bound on the node's start (a cold numba cache compiles)
 TIMEOUT = 20.0  # [s] bound on the answers
 CONTROL_START = 0.1  # [s] the node's: the handshake ticks come before, the replay after
+SAMPLES = Transport("samples")  # a ripple per tick, compared tick by tick
 
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory: pytest.TempPathFactory) -> whatif.Recording:
     bag = tmp_path_factory.mktemp("observer") / "baseline"
-    simulate(RigParameters(), 0.3, out=bag, progress=False)
+    simulate(RigParameters(), 0.3, out=bag, progress=False, transport=SAMPLES)
     rec = whatif.read_recording(bag, SIGNAL)
     ticks = slice(FIRST, FIRST + TICKS)
     return dataclasses.replace(rec, **{name: getattr(rec, name)[ticks] for name in
@@ -67,7 +69,8 @@ def _start_node() -> subprocess.Popen:
            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PYTHONPATH": str(REPO)}
     return subprocess.Popen(
         [sys.executable, "-m", "gear_whine_ros.fxlms_node", "--ros-args",
-         "-p", "observer:=true", "-p", f"control_start:={CONTROL_START}"],
+         "-p", "observer:=true", "-p", f"control_start:={CONTROL_START}",
+         "-p", "transport:=samples"],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -141,8 +144,9 @@ def test_observer_node_answers_like_the_whatif(recording: whatif.Recording) -> N
                 probe.destroy_node()
     finally:
         _stop(proc)
-    path = load_secondary_path(secondary_path_file(SIGNAL))
-    w = whatif.what_if(recording, FxlmsConfig(), path, control_start=float(recording.time[0]))
+    path = load_secondary_path(secondary_path_file(SIGNAL, blocks=False))
+    w = whatif.what_if(recording, FxlmsConfig(), path, control_start=float(recording.time[0]),
+                       transport=SAMPLES)
     assert [messages.stamp_ns(r.header.stamp) for r in ripples] == [
         round(t * 1e9) for t in recording.time]
     np.testing.assert_allclose([r.wrench.torque.z for r in ripples], w.ripple, rtol=1e-12,

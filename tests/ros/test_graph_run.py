@@ -122,22 +122,24 @@ def test_lockstep_is_deterministic(lockstep_b, tmp_path: Path) -> None:
 
 
 def test_realtime_smoke_has_timing_within_target(tmp_path: Path) -> None:
+    # Samples transport at 500 Hz: a tick per control period (the kill test below runs
+    # blocks at 10 kHz).
     run = run_rig("none", 3.0, tmp_path / "rt", mode="realtime", rate=500.0,
-                  domain_id=DOMAIN_REALTIME, echo=False)
+                  domain_id=DOMAIN_REALTIME, echo=False, transport="samples")
     assert run.exit_codes["plant_node"] == 0
     timing = run.summary["timing"]
-    print(f"\nrealtime 500 Hz, 3 s: {timing['deadline_misses']:.0f} misses of "
-          f"{timing['ticks']:.0f}, jitter p99 {timing['jitter_p99_us']:.0f} us, "
-          f"command age p99 {timing['command_age_p99_ticks']:.1f} ticks, latency p50/p99 "
+    print(f"\nrealtime 500 Hz, 3 s: {timing['deadline_misses']:.0f} late of "
+          f"{timing['blocks']:.0f} blocks, jitter p99 {timing['jitter_p99_us']:.0f} us, "
+          f"command age p99 {timing['command_age_p99_blocks']:.1f} blocks, latency p50/p99 "
           f"{timing['latency_p50_us']:.0f}/{timing['latency_p99_us']:.0f} us")
-    assert timing["ticks"] == 1500
-    for key in ("deadline_misses", "jitter_p99_us", "command_age_p99_ticks",
+    assert run.summary["ticks"] == 1500 and timing["blocks"] == 1500
+    for key in ("deadline_misses", "jitter_p99_us", "command_age_p99_blocks",
                 "latency_p99_us"):
         assert np.isfinite(timing[key]), key
     # A smoke test, not the performance target (bench/graph.py measures that): loose
     # bounds that a working real-time loop meets on a loaded 2-core machine too.
     assert timing["miss_fraction"] < 0.05
-    assert timing["command_age_p99_ticks"] <= 5.0
+    assert timing["command_age_p99_blocks"] <= 5.0
     assert not findings(run).missing  # realtime records every tick as well
 
 
@@ -155,43 +157,46 @@ def _kill_fxlms_once_ticking(out: Path, after: float, killed: list[int]) -> None
     killed.append(pid)
 
 
-def test_killing_the_fxlms_mid_run_leaves_the_plant_on_steady_torque(tmp_path: Path) -> None:
+def test_killing_the_fxlms_in_realtime_fades_the_ripple_and_keeps_the_deadlines(
+        tmp_path: Path) -> None:
     out = tmp_path / "kill"
     early = tmp_path / "early.yaml"  # the controller on at once, so it is running when killed
     early.write_text("fxlms_node:\n  ros__parameters:\n    control_start: 0.02\n")
     killed: list[int] = []
-    watcher = threading.Thread(target=_kill_fxlms_once_ticking, args=(out, 2.0, killed),
+    watcher = threading.Thread(target=_kill_fxlms_once_ticking, args=(out, 1.5, killed),
                                daemon=True)
     watcher.start()
-    run = run_rig("B", 1.5, out, params=early, domain_id=DOMAIN_KILL, echo=False)
+    run = run_rig("B", 3.0, out, mode="realtime", params=early, domain_id=DOMAIN_KILL,
+                  echo=False)
     watcher.join(timeout=5)
     assert killed, "the watcher never killed fxlms_node"
     assert run.exit_codes["plant_node"] == 0
     assert run.exit_codes["fxlms_node"] == -signal.SIGKILL
     log = (out / "logs" / "plant_node.log").read_text()
-    assert "/drive/torque_ripple: silent beyond the timeout, going on without it" in log
-    data = read_rig_bag(run.bag)  # still a valid, finalised bag
+    assert "ripple: no command for 50 ms, its ripple fades to zero" in log
+    data = read_rig_bag(run.bag)  # a valid, finalised bag, every tick on every topic
     ticks = run.summary["ticks"]
-    assert ticks == 15_000
-    assert len(data["/rig/encoder"]["time_ns"]) == ticks
-    ripples = len(data[TORQUE_RIPPLE.name]["time_ns"])
-    assert 0 < ripples < ticks
-    applied = data["/drive/torque"]["wrench.torque.z"] - data["/drive/steady_torque"][
-        "wrench.torque.z"]
-    last_ripple = data[TORQUE_RIPPLE.name]["wrench.torque.z"][-1]
-    assert abs(last_ripple) > 0  # the controller was running when it died
-    fade = run.setup.plant.ripple_fade / run.setup.rig.sensor_period
-    # The plant applied every ripple it received; the bag may lack the last few hundred
-    # (the recorder trails by up to recorder_window ticks, and what the killed process
-    # had not yet delivered to it is gone with it). After the last one: a fade, then 0.
-    last = int(np.flatnonzero(applied)[-1])
-    assert ripples <= last + 1 <= ripples + run.setup.plant.recorder_window + fade + 1
-    np.testing.assert_array_equal(applied[last + 1:], 0.0)
-    tail = np.abs(applied[last - int(fade) + 2 : last + 1])
-    assert np.all(np.diff(tail) <= 1e-12)  # a fade: |ripple| never grows on the way to 0
-    assert ticks - last > 1000  # and the plant went on without the FxLMS
-    print(f"\nFxLMS killed after {ripples} ticks; the plant ran to {ticks}, the ripple "
-          f"faded to zero within {fade:.0f} ticks")
+    assert ticks == 30_000
+    assert not findings(run).missing
+    ripple = data[TORQUE_RIPPLE.name]["wrench.torque.z"]
+    weights = data[FXLMS_WEIGHTS.name]["time_ns"]
+    # The FxLMS's last coefficients (its weights come with them) are held for the stale
+    # limit, then the ripple fades out over ripple_fade and stays exactly zero.
+    plant = run.setup.plant
+    period = run.setup.rig.sensor_period
+    held_from = round(weights[-1] * 1e-9 / period)
+    stale = round(plant.command_max_age / period)
+    fade = round(plant.ripple_fade / period)
+    last = int(np.flatnonzero(ripple)[-1])  # index of the last non-zero ripple (tick + 1)
+    block = run.setup.transport.block_size
+    assert held_from + stale - 2 * block <= last + 1 <= held_from + stale + fade + 3 * block
+    np.testing.assert_array_equal(ripple[last + 1:], 0.0)
+    assert ticks - last > 5000  # and the plant went on without the FxLMS
+    timing = run.summary["timing"]
+    print(f"\nFxLMS killed at {held_from * period:.3f} s; the ripple zero from "
+          f"{(last + 2) * period:.3f} s; {timing['deadline_misses']:.0f} late blocks of "
+          f"{timing['blocks']:.0f}")
+    assert timing["miss_fraction"] < 0.01  # a smoke bound: bench/graph.py measures it
 
 
 def _node(module: str, *args: str, domain: int) -> subprocess.CompletedProcess:

@@ -23,6 +23,7 @@ from gear_whine_ros.control.secondary_path import load_secondary_path
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file
 from gear_whine_ros.simulate import simulate
+from gear_whine_ros.transport import Transport
 from gear_whine_ros.topics import ENCODER, GEAR_BEARING_IMU, TORQUE_RIPPLE
 
 REPO = Path(__file__).resolve().parents[2]
@@ -30,6 +31,7 @@ LISTENER = Path(__file__).with_name("bag_listener.py")
 DOMAIN_ID = 177
 TIMEOUT = 120.0  # [s] bound of every process here (a cold numba cache compiles first)
 CONTROL_START = 0.2  # [s]
+SAMPLES = Transport("samples")  # a baseline bag of the paper's timing, a ripple per tick
 DURATION = 0.4  # [s] of the baseline bag
 
 
@@ -50,14 +52,15 @@ def _stop(proc: subprocess.Popen) -> None:
 
 def test_replayed_bag_into_the_observer_node_answers_like_the_whatif(tmp_path: Path) -> None:
     bag = tmp_path / "baseline"
-    simulate(RigParameters(), DURATION, out=bag, progress=False)
+    simulate(RigParameters(), DURATION, out=bag, progress=False, transport=SAMPLES)
     listener = subprocess.Popen(
         [sys.executable, str(LISTENER), str(tmp_path / "got.json"), "3",
          f"{TORQUE_RIPPLE.name}:{TORQUE_RIPPLE.msgtype}"],
         env=_env(), stdout=subprocess.PIPE, text=True)
     node = subprocess.Popen(
         [sys.executable, "-m", "gear_whine_ros.fxlms_node", "--ros-args",
-         "-p", "observer:=true", "-p", f"control_start:={CONTROL_START}"],
+         "-p", "observer:=true", "-p", f"control_start:={CONTROL_START}",
+         "-p", "transport:=samples"],
         env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         assert listener.stdout is not None and listener.stdout.readline().strip() == "ready"
@@ -79,7 +82,8 @@ def test_replayed_bag_into_the_observer_node_answers_like_the_whatif(tmp_path: P
 
     rec = whatif.read_recording(bag, "gear_bearing_loa")
     w = whatif.what_if(rec, FxlmsConfig(), load_secondary_path(
-        secondary_path_file("gear_bearing_loa")), control_start=CONTROL_START)
+        secondary_path_file("gear_bearing_loa", blocks=False)), control_start=CONTROL_START,
+        transport=SAMPLES)
     expected = dict(zip(np.round(rec.time * 1e9).astype(np.int64).tolist(), w.ripple,
                         strict=True))
     # Every tick from the controller's start on was answered (before it: zeros, and

@@ -1,4 +1,4 @@
-"""pid_node: one stamped answer per encoder message, equal to the ROS-free PID's."""
+"""pid_node: one stamped answer per sensor block, equal to the ROS-free PID's."""
 
 from __future__ import annotations
 
@@ -16,15 +16,16 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from gear_whine_ros.control.pid import PidGains, PidSpeedController
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.pid_node import PidNode
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.runtime import qos
-from gear_whine_ros.topics import ENCODER, JOINT_NAMES, STEADY_TORQUE
+from gear_whine_ros.topics import SENSOR_BLOCK, STEADY_TORQUE
 from tests.ros.ros_domain import ros_domain
+from tests.ros.sensor_blocks import sensor_block
 
 DOMAIN_ID = 172
 TIMEOUT = 10.0  # [s] bound on every wait
@@ -36,48 +37,48 @@ def context():
         yield
 
 
-def _encoder(stamp_ns: int, speed: float) -> JointState:
-    msg = JointState()
-    msg.header.stamp = messages.stamp(stamp_ns)
-    msg.name = list(JOINT_NAMES)
-    msg.position = [0.0] * 4
-    msg.velocity = [speed, speed, 0.0, 0.0]
-    return msg
-
-
-def test_answers_each_tick_like_the_core_pid(context) -> None:
-    node = PidNode(parameter_overrides=[Parameter("start", value="rest")])
+@pytest.mark.parametrize("transport, size", [("samples", 1), ("blocks", 10)])
+def test_answers_each_block_like_the_core_pid(context, transport: str, size: int) -> None:
+    node = PidNode(parameter_overrides=[Parameter("start", value="rest"),
+                                        Parameter("transport", value=transport)])
     probe = Node("probe")
     answers: list[WrenchStamped] = []
-    pub = probe.create_publisher(JointState, ENCODER.name, qos(ENCODER))
+    pub = probe.create_publisher(Float64MultiArray, SENSOR_BLOCK.name, qos(SENSOR_BLOCK))
     probe.create_subscription(WrenchStamped, STEADY_TORQUE.name, answers.append,
                               qos(STEADY_TORQUE))
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     ex.add_node(probe)
+    speeds = np.linspace(0.0, 18.0, 20 * size).reshape(20, size)
     try:
         deadline = time.monotonic() + TIMEOUT
         while pub.get_subscription_count() == 0 or node.publisher.get_subscription_count() == 0:
             ex.spin_once(timeout_sec=0.05)
             assert time.monotonic() < deadline, "the nodes did not discover each other"
-        speeds = np.linspace(0.0, 18.0, 20)
-        for k, speed in enumerate(speeds):
-            pub.publish(_encoder(100_000 * (k + 1), speed))
-        pub.publish(_encoder(100_000 * 21, math.nan))  # a broken sensor sample
+        for b, block in enumerate(speeds):
+            pub.publish(sensor_block(b * size + 1, velocity_drive=block))
+        pub.publish(sensor_block(20 * size + 1, velocity_drive=np.full(size, math.nan)))
+        pub.publish(sensor_block(21 * size + 1, velocity_drive=np.zeros(size + 1)))  # wrong size
         while len(answers) < 21:
             ex.spin_once(timeout_sec=0.05)
             assert time.monotonic() < deadline, f"only {len(answers)} answers"
+        end = time.monotonic() + 0.3
+        while time.monotonic() < end:  # the block of the wrong size is not answered
+            ex.spin_once(timeout_sec=0.05)
     finally:
         ex.shutdown()
         probe.destroy_node()
         node.destroy_node()
-    reference = PidSpeedController(PidGains(), 2 * math.pi * 200 / 70, 1e-4)
-    expected = [reference.update(s) for s in speeds] + [reference.update(math.nan)]
+    reference = PidSpeedController(PidGains(), 2 * math.pi * 200 / 70, 1e-4 * size)
+    expected = [reference.update(float(np.mean(b))) for b in speeds]
+    expected.append(reference.update(math.nan))
+    assert len(answers) == 21
+    # Stamped with each block's last sample: the tick it answers.
     assert [messages.stamp_ns(a.header.stamp) for a in answers] == [
-        100_000 * (k + 1) for k in range(21)]
+        100_000 * size * (k + 1) for k in range(21)]
     np.testing.assert_allclose([a.wrench.torque.z for a in answers], expected, rtol=1e-12)
     assert answers[-1].wrench.torque.z == answers[-2].wrench.torque.z  # NaN: held
-    assert node.bad_messages == 1
+    assert node.bad_messages == 2
 
 
 def test_bad_parameter_is_a_parameter_error(context) -> None:

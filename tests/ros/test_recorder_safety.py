@@ -1,5 +1,6 @@
 """recorder_node never loses what it wrote: SIGINT gives a complete bag, SIGKILL a bag
-that `bag repair` restores up to the last closed chunk, a full disk a clean stop.
+that `bag repair` restores up to the last closed chunk, a full disk a clean stop. The
+test plays the plant: it publishes record blocks, M_d = k at tick k.
 
 The recorder runs as a process of its own on the test's own ROS domain (set by the
 `context` fixture in the environment); the test publishes to it and stops only that
@@ -15,16 +16,18 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
-from geometry_msgs.msg import WrenchStamped
+from std_msgs.msg import Float64MultiArray
 
 from gear_whine_ros.bag.bag_reader import read_bag
 from gear_whine_ros.bag.mcap_reader import read_mcap
 from gear_whine_ros.bag.repair import repair
 from gear_whine_ros.errors import InputFileError
-from gear_whine_ros.ros import messages
+from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.runtime import qos
-from gear_whine_ros.topics import DRIVE_TORQUE
+from gear_whine_ros.topics import DRIVE_TORQUE, RECORD_BLOCK, TICK_TOPICS
+from gear_whine_ros.transport import RECORD_COLUMNS, SAMPLE_ROWS
 from tests.ros.ros_domain import ros_domain
 
 REPO = Path(__file__).resolve().parents[2]
@@ -34,7 +37,9 @@ DOMAINS = {"test_sigint_gives_a_complete_bag_with_every_message": 185,
 DOMAIN_UNWRITABLE = 188
 TIMEOUT = 30.0
 CHUNK_PERIOD = 0.2  # [s] the recorder's chunk_period here
-PERIOD_NS = 100_000  # stamps of the published messages: 10 kHz
+PERIOD_NS = 100_000  # stamps of the published ticks: 10 kHz
+BLOCK = 10  # ticks per record block
+RECORDS = BlockWire(SAMPLE_ROWS, RECORD_COLUMNS)
 
 
 @pytest.fixture
@@ -46,8 +51,21 @@ def context(request: pytest.FixtureRequest):
         import rclpy
 
         node = rclpy.create_node("recorder_safety_publisher")
-        yield node, node.create_publisher(WrenchStamped, DRIVE_TORQUE.name, qos(DRIVE_TORQUE))
+        yield node, node.create_publisher(Float64MultiArray, RECORD_BLOCK.name,
+                                          qos(RECORD_BLOCK))
         node.destroy_node()
+
+
+@pytest.fixture
+def started():
+    """The recorder processes a test starts; any still running at its end (a failed
+    assertion) is killed, by its PID."""
+    procs: list[subprocess.Popen] = []
+    yield procs
+    for proc in procs:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=TIMEOUT)
 
 
 def _start_recorder(out: Path, limit_bytes: int | None = None,
@@ -71,18 +89,28 @@ def _start_recorder(out: Path, limit_bytes: int | None = None,
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def _block(first: int) -> bytes:
+    """Record block of ticks first..first+BLOCK-1: M_d = k at tick k, the rest zero."""
+    rows = np.zeros((BLOCK, len(RECORD_COLUMNS)))
+    k = np.arange(first, first + BLOCK)
+    rows[:, 0] = k * PERIOD_NS * 1e-9
+    rows[:, RECORD_COLUMNS.index("drive_torque")] = k
+    return RECORDS.encode(rows)
+
+
 def _publish(context, count: int, rate: float = 2000.0, stop_if=None) -> list[float]:
-    """Publish torques with stamps k * PERIOD_NS once the recorder listens; send times."""
+    """Publish `count` ticks in record blocks, `rate` ticks per second, once the recorder
+    listens; the send time of each tick (its block's)."""
     _, pub = context
     deadline = time.monotonic() + TIMEOUT
     while pub.get_subscription_count() == 0:
         assert time.monotonic() < deadline, "the recorder never subscribed"
         time.sleep(0.01)
     sent = []
-    for k in range(1, count + 1):
-        pub.publish(messages.torque(k * PERIOD_NS, float(k)))
-        sent.append(time.monotonic())
-        time.sleep(1.0 / rate)
+    for first in range(1, count + 1, BLOCK):
+        pub.publish(_block(first))
+        sent += [time.monotonic()] * BLOCK
+        time.sleep(BLOCK / rate)
         if stop_if is not None and stop_if():
             break
     return sent
@@ -104,18 +132,22 @@ def _stamps(path: Path) -> list[int]:
     return bag.time_ns[bag.indices(DRIVE_TORQUE.name)].tolist()
 
 
-def test_sigint_gives_a_complete_bag_with_every_message(context, tmp_path: Path) -> None:
+def test_sigint_gives_a_complete_bag_with_every_message(context, started,
+                                                       tmp_path: Path) -> None:
     out = tmp_path / "bag"
     rec = _start_recorder(out)
+    started.append(rec)
     _publish(context, 1000)
     code, err = _stop(rec, signal.SIGINT)
     assert code == 0, err
     assert _stamps(out) == [k * PERIOD_NS for k in range(1, 1001)]
 
 
-def test_sigkill_then_repair_recovers_every_closed_chunk(context, tmp_path: Path) -> None:
+def test_sigkill_then_repair_recovers_every_closed_chunk(context, started,
+                                                        tmp_path: Path) -> None:
     out = tmp_path / "bag"
     rec = _start_recorder(out)
+    started.append(rec)
     sent = _publish(context, 3000)
     time.sleep(3 * CHUNK_PERIOD)  # the recorder closes a chunk in this time
     killed_at = time.monotonic()
@@ -128,7 +160,8 @@ def test_sigkill_then_repair_recovers_every_closed_chunk(context, tmp_path: Path
     print(f"killed: {len(salvage.data)} messages in {len(salvage.chunks)} closed chunks, "
           f"{len(stamps)} after repair, of {len(sent)} sent")
     assert result.repaired == ["bag.mcap", "metadata.yaml"]
-    assert len(stamps) == len(salvage.data)  # every message of every closed chunk
+    # Every message of every closed chunk: the ticks' messages on each per-tick topic.
+    assert len(stamps) * len(TICK_TOPICS) == len(salvage.data)
     # All sent more than a chunk period (plus margin) before the kill are in closed chunks.
     early = sum(1 for t in sent if t < killed_at - 2 * CHUNK_PERIOD - 0.3)
     assert len(stamps) >= early
@@ -136,10 +169,11 @@ def test_sigkill_then_repair_recovers_every_closed_chunk(context, tmp_path: Path
     assert (out / "bag.mcap.orig").exists()  # the original is kept
 
 
-def test_a_full_disk_stops_the_recorder_cleanly_keeping_what_it_wrote(context,
+def test_a_full_disk_stops_the_recorder_cleanly_keeping_what_it_wrote(context, started,
                                                                       tmp_path: Path) -> None:
     out = tmp_path / "bag"
     rec = _start_recorder(out, limit_bytes=24_000)  # the file may not grow beyond 24 kB
+    started.append(rec)
     _publish(context, 20000, rate=5000.0, stop_if=lambda: rec.poll() is not None)
     code, err = _stop(rec, signal.SIGINT)
     assert code == 2
@@ -153,9 +187,10 @@ def test_a_full_disk_stops_the_recorder_cleanly_keeping_what_it_wrote(context,
     assert stamps and stamps == [k * PERIOD_NS for k in range(1, len(stamps) + 1)]
 
 
-def test_an_unwritable_output_is_refused_at_start(tmp_path: Path) -> None:
+def test_an_unwritable_output_is_refused_at_start(started, tmp_path: Path) -> None:
     for out in (tmp_path / "no" / "such" / "dir", Path("/proc/gear_whine_bag")):
         rec = _start_recorder(out, domain=DOMAIN_UNWRITABLE)
+        started.append(rec)
         _, err = rec.communicate(timeout=TIMEOUT)
         assert rec.returncode == 2
         assert len(err.strip().splitlines()) == 1 and "bag" in err, err
