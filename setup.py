@@ -34,6 +34,7 @@ setup(
             "recorder_node = gear_whine_ros.recorder_node:main",
             "replay_node = gear_whine_ros.replay_node:main",
             "foxglove_node = gear_whine_ros.foxglove_node:main",
+            "rig_container = gear_whine_ros.rig_container:main",
         ],
     },
 )

@@ -124,6 +124,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="ROS_DOMAIN_ID of the graph, 0-232 (default: the environment's, "
                           "else 0)")
     _transport_arguments(rig)
+    rig.add_argument("--compose", action="store_true",
+                     help="the plant, PID and FxLMS nodes in one process (rig_container, "
+                          "as a ROS 2 component container): no process switch per message")
     rig.add_argument("--quiet", action="store_true", help="no live node output")
     rig.add_argument("--foxglove", type=_port, nargs="?", const=8765, metavar="PORT",
                      help="also start the Foxglove live view (foxglove_node) on "
@@ -388,7 +391,7 @@ def _rig(args: argparse.Namespace) -> int:
     run = run_rig(args.controller, args.duration, Path(args.out), args.mode, args.rate,
                   Path(args.params) if args.params else None, args.domain_id,
                   echo=not args.quiet, foxglove=args.foxglove, transport=args.transport,
-                  block_size=args.block_size)
+                  block_size=args.block_size, compose=args.compose)
     failed = {name: code for name, code in run.exit_codes.items() if code not in (0, None)}
     if run.exit_codes.get("plant_node") != 0 or not run.bag.is_dir():
         print(f"rig: the plant stopped with exit code {run.exit_codes.get('plant_node')}; "

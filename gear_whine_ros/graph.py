@@ -70,6 +70,36 @@ def nodes(controller: str, foxglove: bool = False) -> tuple[NodeSpec, ...]:
             *((FOXGLOVE,) if foxglove else ()), PLANT)
 
 
+@dataclass(frozen=True)
+class Process:
+    """A process of the graph: one node, or a container of several (rig_container)."""
+
+    name: str  # the node's name, or the container's
+    module: str
+    members: tuple[NodeSpec, ...]
+
+    @property
+    def arguments(self) -> tuple[str, ...]:
+        """What goes before --ros-args: the container's node names."""
+        return tuple(m.name for m in self.members) if len(self.members) > 1 else ()
+
+
+CONTAINER = "rig_container"
+COMPOSABLE = frozenset({"plant_node", "pid_node", "fxlms_node"})
+
+
+def processes(controller: str, foxglove: bool = False,
+              compose: bool = False) -> tuple[Process, ...]:
+    """The processes of a setup in start order. compose: the plant and its controllers in
+    one container process (the recorder and the live view stay on their own)."""
+    specs = nodes(controller, foxglove)
+    if not compose:
+        return tuple(Process(s.name, s.module, (s,)) for s in specs)
+    alone = tuple(Process(s.name, s.module, (s,)) for s in specs if s.name not in COMPOSABLE)
+    together = tuple(s for s in specs if s.name in COMPOSABLE)
+    return (*alone, Process(CONTAINER, "gear_whine_ros.rig_container", together))
+
+
 def parameter_files(controller: str, directory: Path | None = None) -> tuple[Path, ...]:
     """The shipped parameter files of a setup: the rig's, then the controller's."""
     _check_setup(controller)

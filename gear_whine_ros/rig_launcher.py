@@ -31,10 +31,10 @@ import yaml
 from gear_whine_ros.errors import GraphError, InputFileError, ParameterError
 from gear_whine_ros.graph import (
     GraphSetup,
-    NodeSpec,
+    Process,
     load_graph_parameters,
-    nodes,
     parameter_files,
+    processes,
     validate,
 )
 
@@ -47,7 +47,7 @@ SLOWEST_LOCKSTEP = 0.01  # [x real time] below this a lock-step run is taken as 
 
 @dataclass
 class NodeProcess:
-    spec: NodeSpec
+    spec: Process
     process: subprocess.Popen
     log_path: Path
     reader: threading.Thread
@@ -109,20 +109,26 @@ def _pump(stream: IO[str], log: IO[str], prefix: str, echo: bool) -> None:
                 print(f"{prefix}{line}", end="", flush=True)
 
 
-def _start(spec: NodeSpec, files: list[Path], env: dict[str, str], logs: Path,
+def _start(spec: Process, files: list[Path], env: dict[str, str], logs: Path,
            echo: bool) -> NodeProcess:
-    cmd = [sys.executable, "-m", spec.module, "--ros-args"]
+    cmd = [sys.executable, "-m", spec.module, *spec.arguments, "--ros-args"]
     for path in files:
         cmd += ["--params-file", str(path)]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             stdin=subprocess.DEVNULL, text=True, bufsize=1,
                             start_new_session=True)  # a Ctrl-C reaches us, we stop them
-    (logs / f"{spec.name}.pid").write_text(f"{proc.pid}\n")  # for users and tests to watch
+    for member in spec.members:  # for users and tests to watch (a container's for each)
+        (logs / f"{member.name}.pid").write_text(f"{proc.pid}\n")
     log_path = logs / f"{spec.name}.log"
     reader = threading.Thread(target=_pump, daemon=True,
                               args=(proc.stdout, log_path.open("w"), f"[{spec.name}] ", echo))
     reader.start()
     return NodeProcess(spec, proc, log_path, reader)
+
+
+def _names(node: NodeProcess) -> tuple[str, ...]:
+    """The nodes a process runs."""
+    return tuple(m.name for m in node.spec.members)
 
 
 def _stop(node: NodeProcess) -> None:
@@ -200,11 +206,12 @@ def run_rig(controller: str, duration: float, out: Path, mode: str = "lockstep",
             rate: float | None = None, params: Path | None = None,
             domain_id: int | None = None, echo: bool = True,
             foxglove: int | None = None, transport: str | None = None,
-            block_size: int | None = None) -> RigRun:
+            block_size: int | None = None, compose: bool = False) -> RigRun:
     """Start the graph, wait for the plant to finish, stop the rest; see the module doc.
 
     foxglove: a port to run the live view (foxglove_node) on as well; None: without.
     transport, block_size: None keeps the parameter files' (transport.py).
+    compose: the plant and its controllers in one process (rig_container).
     """
     out = Path(out)
     files, setup = prepare(controller, duration, out, mode, rate, params, foxglove,
@@ -216,7 +223,7 @@ def run_rig(controller: str, duration: float, out: Path, mode: str = "lockstep",
     started: list[NodeProcess] = []
     start = time.monotonic()
     try:
-        for spec in nodes(controller, foxglove=foxglove is not None):
+        for spec in processes(controller, foxglove=foxglove is not None, compose=compose):
             started.append(_start(spec, files, env, out / "logs", echo))
         plant = started[-1]
         while plant.process.poll() is None:
@@ -229,13 +236,13 @@ def run_rig(controller: str, duration: float, out: Path, mode: str = "lockstep",
             time.sleep(POLL)
     finally:
         # The plant first (if still running), then the recorder, then the controllers.
-        order = [started[-1]] if started and started[-1].spec.name == "plant_node" else []
+        order = [started[-1]] if started and "plant_node" in _names(started[-1]) else []
         order += [n for n in started if n.spec.name == "recorder_node"]
         order += [n for n in started if n not in order]
         for node in order:
             _stop(node)
         run.wall_s = time.monotonic() - start
-        run.exit_codes = {n.spec.name: n.exit_code for n in started}
+        run.exit_codes = {m: n.exit_code for n in started for m in _names(n)}
         run.cpu_s = {n.spec.name: n.cpu_s for n in started}
     summary_path = out / "plant_summary.json"
     if summary_path.is_file():

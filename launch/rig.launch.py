@@ -1,7 +1,8 @@
 """ros2 launch gear_whine_ros rig.launch.py controller:=B duration:=2.0 out:=/tmp/rig_b
 
-The graph `gear-whine rig` starts, for a full ROS 2 install: the same node list and
-parameter files (gear_whine_ros.graph), each node its own process.
+The graph `gear-whine rig` starts, for a full ROS 2 install: the same processes and
+parameter files (gear_whine_ros.graph), each node its own process, or with
+compose:=true the plant and its controllers in one (rig_container).
 """
 
 from pathlib import Path
@@ -11,7 +12,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from gear_whine_ros.graph import FOXGLOVE, PLANT, RECORDER, nodes, parameter_files
+from gear_whine_ros.graph import FOXGLOVE, PLANT, RECORDER, parameter_files, processes
 from launch import LaunchDescription
 
 
@@ -28,9 +29,24 @@ def _graph(context):
     port = LaunchConfiguration("foxglove").perform(context)
     if port:
         overrides[FOXGLOVE.name] = {"port": int(port)}
-    return [Node(package="gear_whine_ros", executable=spec.name, name=spec.name,
-                 output="screen", parameters=[*files, overrides.get(spec.name, {})])
-            for spec in nodes(controller, foxglove=bool(port))]
+    shared = {}  # every node's: the transport must be the graph's
+    for name in ("transport", "block_size"):
+        value = LaunchConfiguration(name).perform(context)
+        if value:
+            shared[name] = int(value) if name == "block_size" else value
+    compose = LaunchConfiguration("compose").perform(context).lower() == "true"
+    launched = []
+    for proc in processes(controller, foxglove=bool(port), compose=compose):
+        # A container's nodes each read their own sections of the files; the overrides
+        # of its plant go to every node in it, and the others ignore what they lack.
+        names = {spec.name: overrides.get(spec.name, {}) for spec in proc.members}
+        merged = {k: v for values in names.values() for k, v in values.items()} | shared
+        single = len(proc.members) == 1
+        launched.append(Node(package="gear_whine_ros", executable=proc.name,
+                             name=proc.name if single else None,
+                             arguments=list(proc.arguments), output="screen",
+                             parameters=[*files, merged]))
+    return launched
 
 
 def generate_launch_description():
@@ -43,6 +59,13 @@ def generate_launch_description():
                               description="lockstep or realtime"),
         DeclareLaunchArgument("out", default_value="rig_run",
                               description="run directory: the bag goes to OUT/bag"),
+        DeclareLaunchArgument("transport", default_value="",
+                              description="blocks or samples (empty: rig.yaml's)"),
+        DeclareLaunchArgument("block_size", default_value="",
+                              description="samples per block (empty: rig.yaml's)"),
+        DeclareLaunchArgument("compose", default_value="false",
+                              description="true: the plant and its controllers in one "
+                                          "process (rig_container)"),
         DeclareLaunchArgument("foxglove", default_value="",
                               description="port of the Foxglove live view on 127.0.0.1 "
                                           "(empty: no live view)"),

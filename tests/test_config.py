@@ -12,20 +12,28 @@ from gear_whine_ros.control.pid import PidGains
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.plant_options import PlantOptions
+from gear_whine_ros.transport import Transport
 
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "rig.yaml"
 
 
 def test_rig_yaml_is_the_defaults() -> None:
+    transport = {f.name for f in dataclasses.fields(Transport)}
     known = {"plant_node": {f.name for f in dataclasses.fields(RigParameters)}
-             | {f.name for f in dataclasses.fields(PlantOptions)},
-             "pid_node": {f.name for f in dataclasses.fields(PidGains)},
+             | {f.name for f in dataclasses.fields(PlantOptions)} | transport,
+             "pid_node": {f.name for f in dataclasses.fields(PidGains)} | transport,
              "recorder_node": {"output"}}
     sections = load_parameter_file(CONFIG, ("plant_node", "pid_node", "recorder_node"), known)
     rig = {k: v for k, v in sections["plant_node"].items() if k in known["plant_node"]
-           and k not in {f.name for f in dataclasses.fields(PlantOptions)}}
+           and k not in {f.name for f in dataclasses.fields(PlantOptions)} | transport}
     assert RigParameters.from_mapping(rig) == RigParameters()
-    gains = {k: v for k, v in sections["pid_node"].items() if k != "use_sim_time"}
+    assert Transport.from_mapping({k: sections["plant_node"][k] for k in transport}) == \
+        Transport()
+    assert PlantOptions.from_mapping({k: v for k, v in sections["plant_node"].items()
+                                      if k in {f.name for f in dataclasses.fields(PlantOptions)}}
+                                     ) == PlantOptions()
+    gains = {k: v for k, v in sections["pid_node"].items()
+             if k != "use_sim_time" and k not in transport}
     assert PidGains.from_mapping(gains) == PidGains()
     assert sections["pid_node"].get("use_sim_time") is True  # every node follows /clock
 

@@ -13,10 +13,10 @@ def test_launch_file_takes_nodes_and_parameter_files_from_graph() -> None:
     tree = ast.parse(LAUNCH.read_text(), str(LAUNCH))
     imports = {(n.module, a.name) for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
                for a in n.names}
-    assert ("gear_whine_ros.graph", "nodes") in imports
+    assert ("gear_whine_ros.graph", "processes") in imports
     assert ("gear_whine_ros.graph", "parameter_files") in imports
     functions = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
     assert "generate_launch_description" in functions
-    # No node names spelled out in the launch file: they come from graph.nodes().
+    # No node names spelled out in the launch file: they come from graph.processes().
     literals = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)}
     assert not literals & {"pid_node", "fxlms_node", "recorder_node"}

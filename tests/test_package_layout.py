@@ -277,7 +277,7 @@ def test_node_executables_installed_and_run(ws: Workspace) -> None:
 
 # -- the nodes: ros2 run gear_whine_ros <node> ---------------------------------------------
 NODE_EXECUTABLES = ("recorder_node", "pid_node", "fxlms_node", "plant_node")  # start order
-TOOL_EXECUTABLES = ("replay_node", "foxglove_node")  # not part of the rig graph
+TOOL_EXECUTABLES = ("replay_node", "foxglove_node", "rig_container")  # beside the nodes
 GRAPH_DOMAIN = 173
 
 

@@ -78,10 +78,21 @@ def run_node(make: Callable[[], Node], name: str, args: Sequence[str] | None = N
     take longer than SHUTDOWN_LIMIT (seen once here: a replay's process hung in Fast
     DDS after its work was done), the process exits anyway with its code, saying so.
     """
+    return run_nodes((make,), name, args)
+
+
+def run_nodes(makers: Sequence[Callable[[], Node]], name: str,
+              args: Sequence[str] | None = None) -> int:
+    """run_node for several nodes in one process on one executor (a container): the
+    one with a ``run`` method drives (its spin serves every node's callbacks)."""
     stop: list[bool] = []
-    previous = {sig: signal.signal(sig, lambda *_: stop.append(True))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    node = None
+
+    def handle_signals() -> None:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.append(True))
+
+    handle_signals()
+    nodes: list[Node] = []
     code = 0
     try:
         check_parameter_files(sys.argv[1:] if args is None else args)
@@ -89,9 +100,10 @@ def run_node(make: Callable[[], Node], name: str, args: Sequence[str] | None = N
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         except rclpy_implementation.RCLError as exc:
             raise InputFileError(f"cannot start: {' '.join(str(exc).split())}") from None
-        node = make()
         ex = executor()
-        ex.add_node(node)
+        for make in makers:
+            nodes.append(make())
+            ex.add_node(nodes[-1])
 
         def spin(timeout: float) -> None:
             ex.spin_once(timeout_sec=max(timeout, 0.0))
@@ -99,7 +111,7 @@ def run_node(make: Callable[[], Node], name: str, args: Sequence[str] | None = N
         def stopped() -> bool:
             return bool(stop) or not rclpy.ok()
 
-        runner = getattr(node, "run", None)
+        runner = next((n.run for n in nodes if hasattr(n, "run")), None)
         if runner is not None:
             code = runner(spin, stopped)
         else:
@@ -113,14 +125,16 @@ def run_node(make: Callable[[], Node], name: str, args: Sequence[str] | None = N
     finally:
         guard = _exit_within(SHUTDOWN_LIMIT, name, lambda: code)
         try:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
-            if node is not None:
+            for node in reversed(nodes):
                 node.destroy_node()
             if rclpy.ok():
                 rclpy.shutdown()
         finally:
             guard.cancel()  # an in-process caller (a test) must not be ended later
+            # To the process's end: a signal while it leaves (DDS teardown, in atexit
+            # too) is one more stop request, not an interrupt of the teardown (bounded
+            # anyway); rclpy's shutdown puts Python's own handlers back, so again.
+            handle_signals()
         # The interpreter's own exit (DDS teardown in atexit handlers) is bounded as well.
         atexit.register(_bound_exit, name, lambda: code)
     return code

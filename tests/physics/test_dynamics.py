@@ -11,6 +11,7 @@ from gear_whine_ros.physics.linear_model import mass_stiffness_damping
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import MESH, Plant
 from gear_whine_ros.simulate import simulate
+from gear_whine_ros.transport import Transport
 from gear_whine_ros.topics import MESH_FIELDS
 from tests.physics.rig_cases import conservative, constant_stiffness, from_state, to_state
 
@@ -88,7 +89,8 @@ def test_quasi_static_deflection_and_force() -> None:
     # K_m from the stiffness table at the gear angle (not from the kernel's diagnostics).
     p = RigParameters(mesh_frequency=2.0, friction="none", sensor_rate=1000.0)
     plant = Plant(p)
-    result = simulate(p, duration=1.5, progress=False)
+    # A speed loop every sample (blocks of 10 would be a 100 Hz loop at 1 kHz, too slow).
+    result = simulate(p, duration=1.5, progress=False, transport=Transport("samples"))
     last_period = result.time > 1.0
     rows = result.rows[last_period]
     col = {name: MESH.start + i for i, name in enumerate(MESH_FIELDS)}

@@ -172,11 +172,13 @@ def test_sigkill_then_repair_recovers_every_closed_chunk(context, started,
 def test_a_full_disk_stops_the_recorder_cleanly_keeping_what_it_wrote(context, started,
                                                                       tmp_path: Path) -> None:
     out = tmp_path / "bag"
-    rec = _start_recorder(out, limit_bytes=24_000)  # the file may not grow beyond 24 kB
+    # The file may not grow beyond 3 MB: a chunk or two (a tick's nine messages are
+    # about 1 kB), then the disk is full.
+    rec = _start_recorder(out, limit_bytes=3_000_000)
     started.append(rec)
     _publish(context, 20000, rate=5000.0, stop_if=lambda: rec.poll() is not None)
-    code, err = _stop(rec, signal.SIGINT)
-    assert code == 2
+    _, err = rec.communicate(timeout=TIMEOUT)  # it stops by itself, once the disk is full
+    assert rec.returncode == 2, err
     # The limit also keeps Fast DDS from its shared-memory segment (it says so and uses
     # UDP): only the recorder's own lines are the recorder's report.
     lines = [line for line in err.splitlines() if line.startswith("recorder_node")]
