@@ -1,11 +1,16 @@
 """Benchmarks of the node graph (separate processes, as gear-whine rig starts them).
 
-  python bench/graph.py lockstep [--seconds 2]      10 kHz, controller B, + recorder
-  python bench/graph.py realtime [--seconds 60]     rates 1, 2, 5 kHz, controller B
+  python bench/graph.py lockstep [--seconds 5] [--blocks 1 5 10 20]
+  python bench/graph.py realtime [--seconds 60] [--blocks 1 5 10 20] [--rates ...]
 
-Prints the figures; targets from issue 4: lock-step >= 0.3x real time (moonshot 0.5x);
-real time: the highest rate held for 60 s with < 0.1 % missed deadlines and no lost
-messages (target >= 2 kHz, moonshot 5 kHz), with sensor-to-command latency p50/p99.
+Controller B, with the recorder. For each block size (blocks transport) and for samples
+transport: lock-step, the real-time factor at 10 kHz, the nodes as separate processes
+and composed (rig_container); real time, the highest sensor rate held for the whole run
+(< 0.1 % late blocks, no sample missing in the bag), trying the rates from the highest
+down (those of at most MAX_BLOCK_RATE blocks per second). CPU per process [s] over the
+run, start-up included. Targets: 10 kHz held with the
+default block (moonshot 20 kHz); lock-step >= 1x (moonshot 3x); samples transport
+lock-step >= 0.3x.
 """
 
 from __future__ import annotations
@@ -16,57 +21,87 @@ import tempfile
 from pathlib import Path
 
 from gear_whine_ros.bag.rig_bag import read_rig_bag
-from gear_whine_ros.rig_launcher import run_rig
+from gear_whine_ros.errors import GearWhineError
+from gear_whine_ros.rig_launcher import RigRun, run_rig
 from gear_whine_ros.rig_report import completeness
 
 DOMAIN = 190
+RATES = (20_000.0, 15_000.0, 10_000.0, 5_000.0, 2_000.0, 1_000.0)
+HELD = 1e-3  # late blocks at most
+# Blocks per second tried at most: each block costs the plant about 0.25 ms of publishing
+# and integrating, so beyond this a run only shows how far behind it falls.
+MAX_BLOCK_RATE = 4000.0
 
 
-def lockstep(seconds: float) -> None:
-    with tempfile.TemporaryDirectory() as tmp:
-        run = run_rig("B", seconds, Path(tmp) / "run", domain_id=DOMAIN, echo=False)
-        ticks, counts, missing = completeness(run, read_rig_bag(run.bag))
-        s = run.summary
-        cpu = ", ".join(f"{k} {v:.2f}" for k, v in run.cpu_s.items() if not math.isnan(v))
-        print(f"lockstep 10 kHz, controller B, {seconds:g} s simulated: {s['wall_s']:.2f} s wall"
-              f" = {s['real_time_factor']:.3f}x real time (target >= 0.3x, moonshot 0.5x)"
-              f"  {'met' if s['real_time_factor'] >= 0.3 else 'NOT met'}")
-        print(f"  {ticks} ticks, {sum(counts.values())} messages, missing {missing or 'none'}")
-        print(f"  CPU [s] incl. start-up: plant {s['cpu_s']:.2f}, {cpu}")
+def _cpu(run: RigRun) -> str:
+    cpu = {"plant": run.summary.get("cpu_s", math.nan)}
+    cpu.update({k.removesuffix("_node"): v for k, v in run.cpu_s.items() if not math.isnan(v)})
+    return ", ".join(f"{k} {v:.1f}" for k, v in cpu.items())
 
 
-def realtime(seconds: float, rates: list[float]) -> None:
-    best = None
-    for rate in rates:
-        with tempfile.TemporaryDirectory() as tmp:
-            run = run_rig("B", seconds, Path(tmp) / "run", mode="realtime", rate=rate,
-                          domain_id=DOMAIN, echo=False)
-            _, _, missing = completeness(run, read_rig_bag(run.bag))
-        t = run.summary["timing"]
-        held = t["miss_fraction"] < 1e-3 and not missing
-        print(f"realtime {rate:6.0f} Hz, {seconds:g} s: misses {t['deadline_misses']:.0f}/"
-              f"{t['ticks']:.0f} ({100 * t['miss_fraction']:.3f} %), lost "
-              f"{sum(missing.values()) if missing else 0}, jitter p99 {t['jitter_p99_us']:.0f} us,"
-              f" tick work p50/p99 {t['tick_work_p50_us']:.0f}/{t['tick_work_p99_us']:.0f} us,"
-              f" command age p50/p99 {t['command_age_p50_ticks']:.1f}/"
-              f"{t['command_age_p99_ticks']:.1f} ticks, latency p50/p99 "
-              f"{t['latency_p50_us']:.0f}/{t['latency_p99_us']:.0f} us  "
-              f"{'held' if held else 'NOT held'}")
-        if held:
-            best = rate
-    print(f"highest rate held: {best if best else 'none'} Hz (target >= 2000, moonshot 5000)")
+def _setups(blocks: list[int]) -> list[tuple[str, str, int | None]]:
+    """(label, transport, block size) of the runs: the block sizes, then samples."""
+    return [(f"blocks of {n}", "blocks", n) for n in blocks] + [("samples", "samples", None)]
+
+
+def lockstep(seconds: float, blocks: list[int]) -> None:
+    for label, transport, size in _setups(blocks):
+        for compose in (False, True):
+            with tempfile.TemporaryDirectory() as tmp:
+                run = run_rig("B", seconds, Path(tmp) / "run", domain_id=DOMAIN, echo=False,
+                              transport=transport, block_size=size, compose=compose)
+                _, _, missing = completeness(run, read_rig_bag(run.bag))
+            s = run.summary
+            how = "composed" if compose else "processes"
+            print(f"lockstep 10 kHz, {label:13s} {how:9s}: {s['real_time_factor']:.3f}x real "
+                  f"time ({s['ticks']} ticks in {s['wall_s']:.2f} s), "
+                  f"{'complete' if not missing else f'MISSING {missing}'}; CPU [s] {_cpu(run)}",
+                  flush=True)
+
+
+def realtime(seconds: float, blocks: list[int], rates: list[float]) -> None:
+    for label, transport, size in _setups(blocks):
+        best = None
+        for rate in sorted((r for r in rates if r / (size or 1) <= MAX_BLOCK_RATE),
+                           reverse=True):
+            with tempfile.TemporaryDirectory() as tmp:
+                try:
+                    run = run_rig("B", seconds, Path(tmp) / "run", mode="realtime", rate=rate,
+                                  domain_id=DOMAIN, echo=False, transport=transport,
+                                  block_size=size)
+                except GearWhineError as exc:  # a speed loop too slow, a run far behind
+                    print(f"realtime {rate:6.0f} Hz, {label}: NOT held ({exc})", flush=True)
+                    continue
+                ticks, _, missing = completeness(run, read_rig_bag(run.bag))
+            t = run.summary["timing"]
+            held = t["miss_fraction"] < HELD and not missing
+            lost = sum(missing.values()) if missing else 0
+            print(f"realtime {rate:6.0f} Hz, {label}, {seconds:g} s: "
+                  f"{t['deadline_misses']:.0f}/{t['blocks']:.0f} blocks late "
+                  f"({100 * t['miss_fraction']:.3f} %), {lost} samples lost of {ticks}, "
+                  f"jitter p99 {t['jitter_p99_us']:.0f} us, block work p50/p99 "
+                  f"{t['block_work_p50_us']:.0f}/{t['block_work_p99_us']:.0f} us, command age "
+                  f"p50/p99 {t['command_age_p50_blocks']:.1f}/{t['command_age_p99_blocks']:.1f}"
+                  f" blocks ({t['late_commands']:.0f} late), latency p50/p99 "
+                  f"{t['latency_p50_us']:.0f}/{t['latency_p99_us']:.0f} us; CPU [s] "
+                  f"{_cpu(run)}  {'held' if held else 'NOT held'}", flush=True)
+            if held:
+                best = rate
+                break
+        print(f"highest rate held, {label}: {f'{best:g} Hz' if best else 'none'}", flush=True)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("what", choices=("lockstep", "realtime"))
     parser.add_argument("--seconds", type=float)
-    parser.add_argument("--rates", type=float, nargs="+", default=[1000.0, 2000.0, 5000.0])
+    parser.add_argument("--blocks", type=int, nargs="+", default=[1, 5, 10, 20])
+    parser.add_argument("--rates", type=float, nargs="+", default=list(RATES))
     args = parser.parse_args()
     if args.what == "lockstep":
-        lockstep(args.seconds or 2.0)
+        lockstep(args.seconds or 5.0, args.blocks)
     else:
-        realtime(args.seconds or 60.0, args.rates)
+        realtime(args.seconds or 60.0, args.blocks, args.rates)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@
     friction: xu               # Xu et al. 2007 EHL friction, or none
     start: feedforward         # rest | feedforward
     transport: blocks          # blocks (real time at 10 kHz) | samples (the paper's timing)
-    block_size: 10             # samples per block: the PID and the FxLMS answer once per block
+    block_size: 20             # samples per block: the PID and the FxLMS answer once per block
 plant_node:
   ros__parameters:
     mode: lockstep             # lockstep | realtime

@@ -40,8 +40,8 @@ def _transport_arguments(p: argparse.ArgumentParser) -> None:
                         "real time at 10 kHz); samples: a message and a held ripple sample "
                         "per period (the paper's timing)")
     p.add_argument("--block-size", type=_block_size, metavar="N",
-                   help="samples per block (default 10; with samples transport only the "
-                        "recording's batch)")
+                   help="samples per block, the control period of blocks transport "
+                        "(default 20)")
 
 
 def _fxlms_arguments(p: argparse.ArgumentParser) -> None:

@@ -94,7 +94,7 @@ class PlantNode(Node):
         self.block_ns = self.period_ns * self.block
         clock_every = max(1, round(self.rig.sensor_rate / self.options.clock_rate))
         self.outputs = PlantOutputs(self, self.plant.period, self.transport.block_size,
-                                    clock_every)
+                                    clock_every, self.transport.blocks)
         self.timing_pub = self.create_publisher(Float64MultiArray, RIG_TIMING.name,
                                                 qos(RIG_TIMING))
         # What the PID's preset answers before its first block (control.pid.preset).
@@ -183,7 +183,8 @@ class PlantNode(Node):
         blocks_done = last // self.block
         if self.monitor_every and blocks_done % self.monitor_every == 0:
             self.outputs.samples(self.stamp(last), rows[-1].tolist())
-            self.outputs.torque(self.stamp(last - 1), float(applied[-1, 2]))
+            self.outputs.torque(self.stamp(last - 1), float(applied[-1, 2]),
+                                float(applied[-1, 1]))
         self.outputs.clock_passed(last - len(rows), last, self.stamp(last))
 
     # ---------------------------------------------------------------- the run

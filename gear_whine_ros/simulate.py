@@ -167,7 +167,7 @@ def simulate(
     """Run plant + PID (+ FxLMS) for `duration` seconds of simulated time.
 
     transport: how the controllers see the samples and command the motor
-    (transport.py; default blocks of 10, the graph's default). keep_rows=False holds
+    (transport.py; default blocks of 20, the graph's default). keep_rows=False holds
     only one batch in memory (long runs); the summary and the bag are the same either
     way. injection: an extra torque added to the ripple (secondary-path
     identification), one value per tick with samples, per physics step with blocks.

@@ -341,8 +341,9 @@ FXLMS_COEFFICIENTS = TopicSpec(
     "/fxlms/coefficients",
     "std_msgs/msg/Float64MultiArray",
     None,
-    "blocks, with a drive over CAN: what the FxLMS commanded, laid out as "
-    "/drive/ripple_coefficients (the drive gets it as frames)",
+    "the FxLMS's weights for the recorder when its command is not "
+    "/drive/ripple_coefficients (samples transport: every tenth tick; a drive over CAN: "
+    "every block), laid out as /drive/ripple_coefficients",
     per_tick=False,
 )
 RIPPLE_SAMPLES = TopicSpec(

@@ -10,10 +10,9 @@ of the graph and `gear-whine simulate` share (the same options mean the same sam
   and the motor synthesises its torque ripple from them at every physics step from
   its own angle, as a traction inverter injecting harmonic torque does at its PWM
   rate. The commands answering a block hold from its last sample on.
-* ``samples``: every sample is a message on the per-sample topics, the controllers
-  answer each one and the ripple is a torque sample held over the next period: the
-  paper's timing, block size 1 for the control. What the recorder gets still travels
-  in blocks of block_size.
+* ``samples``: every sample goes to the controllers alone (a block of one), they answer
+  each one and the ripple is a torque sample held over the next period: the paper's
+  timing, block size 1 for the control (block_size plays no part).
 
 Every block message is a std_msgs/Float64MultiArray laid out as ros2_control's
 command arrays are, with a time column (this module is the one description of it):
@@ -46,7 +45,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -71,10 +70,10 @@ class Transport:
                            "harmonic coefficients (real time at 10 kHz); samples: a message "
                            "per sample and a held ripple sample per period (the paper's "
                            "timing)", "chosen", choices=TRANSPORTS)
-    block_size: int = _spec(10, "samples", "samples per /rig/sensor_block (blocks: also "
-                            "the control period; samples: only the recording's batch)",
-                            "measured: 10 kHz in real time here (bench/graph.py)",
-                            low=1, high=1000)
+    block_size: int = _spec(20, "samples", "blocks transport: samples per "
+                            "/rig/sensor_block, the control period (a 500 Hz speed loop at "
+                            "10 kHz)", "measured: 10 kHz in real time here with the fewest "
+                            "late blocks (bench/graph.py)", low=1, high=1000)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -124,11 +123,6 @@ COEFFICIENT_COLUMNS = ("time", "phase_joint", "phase_teeth", "limit", "gain", "o
                        "w_cos", "w_sin")
 RIPPLE_SAMPLE_COLUMNS = ("time", "torque_ripple")
 SAMPLE_ROWS, ORDER_ROWS = "sample", "order"
-# Units of the columns (README), the kernel row's from its layout.
-COLUMN_UNITS = {"time": "s", "steady_torque": "N m", "torque_ripple": "N m",
-                "drive_torque": "N m", "phase_joint": "index", "phase_teeth": "1",
-                "limit": "N m", "gain": "1", "order": "1", "w_cos": "N m", "w_sin": "N m"}
-
 MAX_ORDER = 50  # the FxLMS's own limit on a harmonic (control.fxlms)
 MAX_TEETH = 400  # the rig's limit on a tooth count (physics.parameters)
 
@@ -185,11 +179,6 @@ def harmonic_from_rows(rows: np.ndarray) -> HarmonicRipple:
                           limit)
 
 
-def held_rows(ripple: HeldRipple) -> np.ndarray:
-    """A /drive/ripple_samples message's data as rows (RIPPLE_SAMPLE_COLUMNS)."""
-    return np.column_stack([ripple.time, ripple.torque])
-
-
 def held_from_rows(rows: np.ndarray) -> HeldRipple:
     """Read and check a /drive/ripple_samples message; ValueError says what is wrong."""
     rows = np.asarray(rows, dtype=float)
@@ -205,11 +194,6 @@ def held_from_rows(rows: np.ndarray) -> HeldRipple:
 def held_stamp(ripple: HeldRipple) -> int:
     """The stamp of the block a ripple-samples message answers: its first row's time."""
     return stamp_ns(float(ripple.time[0]))
-
-
-def sensor_rows(times: Sequence[float] | np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """A sensor block's data: the time column before the kernel's output rows."""
-    return np.column_stack([np.asarray(times, dtype=float), rows])
 
 
 class RecordJoiner:
@@ -243,3 +227,17 @@ class RecordJoiner:
     def _joined(self, last_applied: np.ndarray) -> np.ndarray:
         times, rows, applied = self.pending
         return np.column_stack([times, rows, np.vstack([applied, last_applied])])
+
+
+def layouts_markdown_table() -> str:
+    """The README's table of the block layouts (markdown), from the column tuples."""
+    layouts = (("/rig/sensor_block", SAMPLE_ROWS, SENSOR_COLUMNS),
+               ("/rig/record_block", SAMPLE_ROWS, RECORD_COLUMNS),
+               ("/drive/ripple_coefficients, /fxlms/coefficients", ORDER_ROWS,
+                COEFFICIENT_COLUMNS),
+               ("/drive/ripple_samples", SAMPLE_ROWS, RIPPLE_SAMPLE_COLUMNS))
+    lines = ["| topic | dim[0] (rows) | dim[1] (columns, in order) |", "|---|---|---|"]
+    for topic, rows, columns in layouts:
+        names = ", ".join(f"`{c}`" for c in columns)
+        lines.append(f"| `{topic}` | `{rows}` | {names} |")
+    return "\n".join(lines) + "\n"

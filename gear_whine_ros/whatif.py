@@ -258,7 +258,7 @@ def what_if(rec: Recording, config: FxlmsConfig, path: SecondaryPath,
             end: float | None = None, transport: Transport | None = None) -> WhatIf:
     """Run the FxLMS open loop over the recording (see the module docstring).
 
-    transport: the recording's and the what-if's (default blocks of 10): with blocks
+    transport: the recording's and the what-if's (default blocks of 20): with blocks
     the controller's coefficients take effect from the end of each block on, and the
     recorded ripple is the motor's synthesised one.
     """

@@ -20,7 +20,7 @@ from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file
 from gear_whine_ros.simulate import Control, simulate
-from gear_whine_ros.transport import Transport
+from gear_whine_ros.transport import Transport, weights_due
 
 START = 0.5  # controller on [s]
 END = START + 1.5  # "within 1.5 s of enabling"
@@ -92,8 +92,11 @@ def test_controlled_bag_holds_the_weights(tmp_path: Path, transport: Transport) 
     weights = data["/fxlms/weights"]
     assert weights["fields"] == ("w_cos_1", "w_sin_1", "w_cos_2", "w_sin_2", "w_cos_3",
                                  "w_sin_3")
-    assert len(weights["time_ns"]) == 200  # every 10th of 2000 ticks
-    np.testing.assert_array_equal(weights["time_ns"], np.arange(10, 2001, 10) * 100_000)
+    # After every block holding a tenth tick (samples: every tenth tick).
+    n = transport.control_block
+    ends = [k for k in range(n, 2001, n) if weights_due(k - n + 1, k)]
+    assert len(ends) == (200 if n == 1 else 100)  # blocks of 20: every block
+    np.testing.assert_array_equal(weights["time_ns"], np.array(ends) * 100_000)
     np.testing.assert_array_equal(weights["data"], result.weights)
     ripple = data["/drive/torque_ripple"]["wrench.torque.z"]
     np.testing.assert_array_equal(ripple, result.torque_ripple)

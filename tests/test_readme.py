@@ -5,7 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from gear_whine_ros.physics.parameters import parameter_table
-from gear_whine_ros.topics import mesh_fields_markdown_table, topics_markdown_table
+from gear_whine_ros.topics import (
+    mesh_fields_markdown_table,
+    topics_markdown_table,
+    transport_topics_markdown_table,
+)
+from gear_whine_ros.transport import layouts_markdown_table
 
 README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
 
@@ -17,6 +22,11 @@ def _block(name: str) -> str:
 
 def test_topic_table_is_current() -> None:
     assert _block("topics") == topics_markdown_table()
+
+
+def test_transport_tables_are_current() -> None:
+    assert _block("transport-topics") == transport_topics_markdown_table()
+    assert _block("block-layouts") == layouts_markdown_table()
 
 
 def test_mesh_field_table_is_current() -> None:

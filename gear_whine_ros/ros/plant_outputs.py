@@ -2,12 +2,13 @@
 
 * /rig/sensor_block: in blocks transport the controllers' input.
 * /rig/record_block (the samples and the torques applied from each on): the
-  recorder's input in every transport, one message per block (with samples transport
-  gathered over block_size ticks), sent once the commands answering it are known.
-* The per-sample topics (topics.SENSOR_TOPICS and /drive/torque): every tick with
-  samples transport, at the monitor rate (a block's last sample) with blocks; each only
-  while somebody subscribes to it (the count is refreshed every REFRESH s), so an
-  unwatched topic costs nothing. The bag holds every sample either way.
+  recorder's input in every transport, one message per RECORD_BATCH of simulated time
+  (whole blocks), sent once the commands answering its last block are known.
+* The per-sample topics (topics.SENSOR_TOPICS and /drive/torque; with blocks also
+  /drive/torque_ripple, which no controller publishes then): every tick with samples
+  transport, at the monitor rate (a block's last sample) with blocks; each only while
+  somebody subscribes to it (the count is refreshed every REFRESH s), so an unwatched
+  topic costs nothing. The bag holds every sample either way.
 * /clock, every `clock_every` ticks of simulated time.
 
 Everything goes out as serialized bytes (ros.wire, ros.block_wire): microseconds each.
@@ -26,26 +27,37 @@ from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.runtime import qos
 from gear_whine_ros.ros.wire import SENSOR_TOPICS, TickWire
-from gear_whine_ros.topics import DRIVE_TORQUE, RECORD_BLOCK, SENSOR_BLOCK, TOPICS_BY_NAME
+from gear_whine_ros.topics import (
+    DRIVE_TORQUE,
+    RECORD_BLOCK,
+    SENSOR_BLOCK,
+    TOPICS_BY_NAME,
+    TORQUE_RIPPLE,
+)
 from gear_whine_ros.transport import RECORD_COLUMNS, SAMPLE_ROWS, SENSOR_COLUMNS
 
 REFRESH = 0.2  # [s] wall clock between re-counts of a per-sample topic's subscribers
-PER_SAMPLE = (*SENSOR_TOPICS, DRIVE_TORQUE.name)
+# [s] of simulated time per record message: at 10 kHz 100 ticks, every 10th block of 10;
+# well below the lock-step recorder window (500 ticks) and the topics' history.
+RECORD_BATCH = 0.01
+TORQUES = (DRIVE_TORQUE.name, TORQUE_RIPPLE.name)
 
 
 class PlantOutputs:
     """The plant's publishers; stamps in ns, times in s of simulation time."""
 
-    def __init__(self, node: Node, period: float, block_size: int, clock_every: int) -> None:
+    def __init__(self, node: Node, period: float, block_size: int, clock_every: int,
+                 blocks: bool) -> None:
         self.period = period
         self.block_size = block_size
         self.clock_every = clock_every
         self.wire = TickWire()
         self.sensor_wire = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
         self.record_wire = BlockWire(SAMPLE_ROWS, RECORD_COLUMNS)
+        self.per_sample = (*SENSOR_TOPICS, *(TORQUES if blocks else TORQUES[:1]))
         self.publishers = {name: node.create_publisher(
             messages.message_class(TOPICS_BY_NAME[name].msgtype), name,
-            qos(TOPICS_BY_NAME[name])) for name in PER_SAMPLE}
+            qos(TOPICS_BY_NAME[name])) for name in self.per_sample}
         self.block_pub = node.create_publisher(Float64MultiArray, SENSOR_BLOCK.name,
                                                qos(SENSOR_BLOCK))
         self.record_pub = node.create_publisher(Float64MultiArray, RECORD_BLOCK.name,
@@ -53,9 +65,9 @@ class PlantOutputs:
         self.clock_pub = node.create_publisher(Clock, "/clock", 10)
         self.watched: list[str] = []
         self.counted_at = -float("inf")
-        # samples transport: the recorder's blocks, gathered tick by tick
-        self.rows: list[tuple[float, np.ndarray]] = []
-        self.applied: list[tuple[float, float, float, float]] = []
+        self.record_ticks = max(block_size, round(RECORD_BATCH / period))
+        self.records: list[np.ndarray] = []  # rows gathered for the recorder
+        self.gathered = 0
 
     # ---------------------------------------------------------------- per-sample topics
     def refresh(self, force: bool = False) -> None:
@@ -63,7 +75,7 @@ class PlantOutputs:
         now = time.monotonic()
         if force or now - self.counted_at >= REFRESH:
             self.counted_at = now
-            self.watched = [n for n in PER_SAMPLE
+            self.watched = [n for n in self.per_sample
                             if self.publishers[n].get_subscription_count() > 0]
 
     def samples(self, stamp: int, row: list[float]) -> None:
@@ -71,14 +83,15 @@ class PlantOutputs:
         controller needs it)."""
         self.refresh()
         for name in self.watched:
-            if name != DRIVE_TORQUE.name:
+            if name not in TORQUES:
                 self.publishers[name].publish(self.wire.sensor(name, stamp, row))
 
-    def torque(self, stamp: int, value: float) -> None:
-        """M_d applied from the tick at `stamp` on, to whoever listens."""
-        if DRIVE_TORQUE.name in self.watched:
-            self.publishers[DRIVE_TORQUE.name].publish(
-                self.wire.torque(DRIVE_TORQUE.name, stamp, value))
+    def torque(self, stamp: int, value: float, ripple: float | None = None) -> None:
+        """M_d (and with blocks the ripple u) applied from the tick at `stamp` on, to
+        whoever listens."""
+        for name, v in zip(TORQUES, (value, ripple), strict=True):
+            if v is not None and name in self.watched:
+                self.publishers[name].publish(self.wire.torque(name, stamp, v))
 
     def clock(self, k: int, stamp: int) -> None:
         if k % self.clock_every == 0:
@@ -98,23 +111,21 @@ class PlantOutputs:
         self.block_pub.publish(self.sensor_wire.encode(np.column_stack([times, rows])))
 
     def record(self, record: np.ndarray | None) -> None:
-        """A record block (RECORD_COLUMNS rows), if there is one."""
+        """Record rows (RECORD_COLUMNS), if any: sent once RECORD_BATCH of simulated time
+        is gathered (the recorder needs them soon, not each block alone)."""
         if record is not None:
-            self.record_pub.publish(self.record_wire.encode(record))
+            self.records.append(record)
+            self.gathered += len(record)
+            if self.gathered >= self.record_ticks:
+                self.flush()
 
     def gather(self, time_s: float, row: np.ndarray, steady: float, ripple: float,
                drive: float) -> None:
-        """samples transport: one tick for the recorder's blocks; sent per block_size."""
-        self.rows.append((time_s, row.copy()))
-        self.applied.append((time_s, steady, ripple, drive))
-        if len(self.rows) >= self.block_size:
-            self.flush()
+        """samples transport: one tick's record row."""
+        self.record(np.concatenate([[time_s], row, [steady, ripple, drive]])[None, :])
 
     def flush(self) -> None:
-        """samples transport: send the ticks gathered so far."""
-        if not self.rows:
-            return
-        self.record(np.column_stack([np.array([t for t, _ in self.rows]),
-                                     np.array([r for _, r in self.rows]),
-                                     np.array([a[1:] for a in self.applied])]))
-        self.rows, self.applied = [], []
+        """Send the record rows gathered so far."""
+        if self.records:
+            self.record_pub.publish(self.record_wire.encode(np.vstack(self.records)))
+            self.records, self.gathered = [], 0

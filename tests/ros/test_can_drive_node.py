@@ -57,6 +57,7 @@ def test_frames_are_limited_fade_on_stale_input_and_disable_and_end_at_zero(
     listener = open_bus("virtual", channel)  # open first: it hears every frame
     node = FxlmsNode(parameter_overrides=[
         Parameter("transport", value=transport),
+        Parameter("block_size", value=size),
         Parameter("control_start", value=0.0), Parameter("drive.sink", value="odrive"),
         Parameter("drive.emulated_drive", value=False), Parameter("drive.channel", value=channel),
         Parameter("drive.send_rate", value=RATE), Parameter("drive.watchdog", value=WATCHDOG),

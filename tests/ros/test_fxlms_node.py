@@ -63,7 +63,8 @@ def _reference(blocks: bool) -> FxlmsController:
 def test_answers_each_block_like_the_core(context, transport: str, size: int) -> None:
     blocks = transport == "blocks"
     node = FxlmsNode(parameter_overrides=[Parameter("control_start", value=0.0),
-                                          Parameter("transport", value=transport)])
+                                          Parameter("transport", value=transport),
+        Parameter("block_size", value=size)])
     probe = Node("probe")
     got: dict[str, list] = {"answer": [], "report": [], "weights": []}
     pub = probe.create_publisher(Float64MultiArray, SENSOR_BLOCK.name, qos(SENSOR_BLOCK))

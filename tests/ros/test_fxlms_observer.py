@@ -21,6 +21,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -29,6 +30,7 @@ from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.secondary_path import load_secondary_path
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.fxlms_node import FxlmsNode
+from gear_whine_ros.physics.motor import HarmonicRipple
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file
 from gear_whine_ros.ros import messages
@@ -160,3 +162,55 @@ def test_observer_node_answers_like_the_whatif(recording: whatif.Recording) -> N
 def test_observer_parameter_must_be_a_bool() -> None:
     with ros_domain(DOMAIN_ID), pytest.raises(ParameterError, match="'observer'"):
         FxlmsNode(parameter_overrides=[Parameter("observer", value=3)])
+
+
+class _Commands:
+    """A torque sink that keeps what the node sends (the coefficients of each block)."""
+
+    def __init__(self) -> None:
+        self.sent: list[HarmonicRipple] = []
+
+    def send(self, stamp_ns: int, torque: float) -> None:
+        raise AssertionError("blocks transport sends coefficients")
+
+    def send_harmonic(self, ripple: HarmonicRipple, angle: float, speed: float) -> None:
+        self.sent.append(ripple)
+
+    def close(self) -> None:
+        pass
+
+
+def test_observer_in_blocks_sends_the_whatifs_weights_at_each_block_end(tmp_path) -> None:
+    """Blocks transport: a replayed bag's per-sample topics in, the coefficients of each
+    block out, with the weights `gear-whine whatif` (blocks) has at the block's end."""
+    bag = tmp_path / "baseline"
+    simulate(RigParameters(), 0.3, out=bag, progress=False)
+    rec = whatif.read_recording(bag, SIGNAL)
+    blocks = Transport()
+    w = whatif.what_if(rec, FxlmsConfig(), load_secondary_path(secondary_path_file(SIGNAL)),
+                       control_start=0.1, transport=blocks)
+    sink = _Commands()
+    with ros_domain(DOMAIN_ID):
+        node = FxlmsNode(sink=sink, parameter_overrides=[
+            Parameter("observer", value=True), Parameter("control_start", value=0.1)])
+        try:
+            for k in range(len(rec.time)):
+                stamp = round(rec.time[k] * 1e9)
+                joints = JointState(name=list(JOINT_NAMES),
+                                    position=[0.0, rec.theta_gear[k], 0.0, 0.0],
+                                    velocity=[0.0, rec.gear_speed[k], 0.0, 0.0])
+                joints.header.stamp = messages.stamp(stamp)
+                acc = Imu()
+                acc.header.stamp = messages.stamp(stamp)
+                acc.linear_acceleration.y = rec.error[k]
+                node.on_encoder(serialize_message(joints))
+                node.on_error(serialize_message(acc))
+        finally:
+            node.destroy_node()
+    ticks = np.round(rec.time / rec.period).astype(int)
+    ends = np.flatnonzero(ticks % blocks.block_size == 0)
+    assert len(sink.sent) == len(ends)
+    for command, end in zip(sink.sent, ends, strict=True):
+        assert round(command.time * 1e9) == round(rec.time[end] * 1e9)
+        np.testing.assert_allclose(command.weights, w.weights[end], rtol=1e-12, atol=1e-15)
+    assert np.max(np.abs(w.weights[-1])) > 0.05  # it did adapt

@@ -27,6 +27,7 @@ from gear_whine_ros.rig_launcher import run_rig
 from gear_whine_ros.rig_report import findings
 from gear_whine_ros.simulate import Control, simulate
 from gear_whine_ros.topics import FXLMS_WEIGHTS, TICK_TOPICS, TORQUE_RIPPLE
+from gear_whine_ros.transport import Transport, weights_due
 
 REPO = Path(__file__).resolve().parents[2]
 DOMAIN_LOCKSTEP, DOMAIN_REALTIME, DOMAIN_KILL, DOMAIN_REPEAT = 178, 179, 180, 181
@@ -34,31 +35,42 @@ DURATION = 1.0  # [s] simulated: 0.5 s baseline, 0.5 s controller B
 TICKS = 10_000
 
 
+@pytest.fixture(scope="module", params=["blocks", "samples"])
+def transport(request: pytest.FixtureRequest) -> Transport:
+    return Transport(request.param)
+
+
 @pytest.fixture(scope="module")
-def lockstep_b(tmp_path_factory: pytest.TempPathFactory):
+def lockstep_b(tmp_path_factory: pytest.TempPathFactory, transport: Transport):
     out = tmp_path_factory.mktemp("rig") / "b"
-    run = run_rig("B", DURATION, out, domain_id=DOMAIN_LOCKSTEP, echo=False)
-    return run
+    # Samples transport in one process: a lock-step tick there is three DDS hops.
+    return run_rig("B", DURATION, out, domain_id=DOMAIN_LOCKSTEP, echo=False,
+                   transport=transport.transport, compose=not transport.blocks)
 
 
 @pytest.fixture(scope="module")
-def offline_b(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def offline_b(tmp_path_factory: pytest.TempPathFactory, transport: Transport) -> Path:
     bag = tmp_path_factory.mktemp("offline") / "b"
     signal_b = CONTROLLERS["B"]
     control = Control(FxlmsConfig(error_signal=signal_b),
-                      load_secondary_path(secondary_path_file(signal_b)), start_time=0.5)
-    simulate(RigParameters(), DURATION, out=bag, progress=False, control=control)
+                      load_secondary_path(secondary_path_file(signal_b, transport.blocks)),
+                      start_time=0.5)
+    simulate(RigParameters(), DURATION, out=bag, progress=False, control=control,
+             transport=transport)
     return bag
 
 
-def test_lockstep_run_ends_cleanly_with_every_message(lockstep_b) -> None:
+def test_lockstep_run_ends_cleanly_with_every_message(lockstep_b, transport) -> None:
     assert lockstep_b.exit_codes == {"recorder_node": 0, "pid_node": 0, "fxlms_node": 0,
                                      "plant_node": 0}, (lockstep_b.out / "logs")
+    assert (lockstep_b.out / "logs" / "plant_node.pid").is_file()
     assert lockstep_b.summary["ticks"] == TICKS
     data = read_rig_bag(lockstep_b.bag)
     for spec in TICK_TOPICS:
         assert len(data[spec.name]["time_ns"]) == TICKS, spec.name
-    assert len(data[FXLMS_WEIGHTS.name]["time_ns"]) == TICKS // 10
+    n = transport.control_block  # weights after each block holding a tenth tick
+    assert len(data[FXLMS_WEIGHTS.name]["time_ns"]) == sum(
+        weights_due(k - n + 1, k) for k in range(n, TICKS + 1, n))
     stamps = data["/rig/encoder"]["stamp_ns"]
     np.testing.assert_array_equal(np.diff(stamps), 100_000)  # no gap, no duplicate
     print(f"\nlockstep B, {DURATION:g} s: {lockstep_b.summary['wall_s']:.2f} s wall "
@@ -101,8 +113,9 @@ def test_lockstep_graph_equals_the_offline_runner(lockstep_b, offline_b) -> None
         assert np.all(np.abs(values) <= 0.5), (label, values)
 
 
-def test_lockstep_is_deterministic(lockstep_b, tmp_path: Path) -> None:
-    again = run_rig("B", 0.2, tmp_path / "again", domain_id=DOMAIN_REPEAT, echo=False)
+def test_lockstep_is_deterministic(lockstep_b, transport: Transport, tmp_path: Path) -> None:
+    again = run_rig("B", 0.2, tmp_path / "again", domain_id=DOMAIN_REPEAT, echo=False,
+                    transport=transport.transport, compose=not transport.blocks)
     first, second = read_rig_bag(lockstep_b.bag), read_rig_bag(again.bag)
     n = again.summary["ticks"]
     assert n == 2000

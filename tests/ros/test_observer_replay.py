@@ -23,8 +23,8 @@ from gear_whine_ros.control.secondary_path import load_secondary_path
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file
 from gear_whine_ros.simulate import simulate
-from gear_whine_ros.transport import Transport
 from gear_whine_ros.topics import ENCODER, GEAR_BEARING_IMU, TORQUE_RIPPLE
+from gear_whine_ros.transport import Transport
 
 REPO = Path(__file__).resolve().parents[2]
 LISTENER = Path(__file__).with_name("bag_listener.py")

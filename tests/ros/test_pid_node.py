@@ -40,7 +40,8 @@ def context():
 @pytest.mark.parametrize("transport, size", [("samples", 1), ("blocks", 10)])
 def test_answers_each_block_like_the_core_pid(context, transport: str, size: int) -> None:
     node = PidNode(parameter_overrides=[Parameter("start", value="rest"),
-                                        Parameter("transport", value=transport)])
+                                        Parameter("transport", value=transport),
+        Parameter("block_size", value=size)])
     probe = Node("probe")
     answers: list[WrenchStamped] = []
     pub = probe.create_publisher(Float64MultiArray, SENSOR_BLOCK.name, qos(SENSOR_BLOCK))
