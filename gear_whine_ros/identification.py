@@ -137,8 +137,14 @@ def error_signal_of(controller: str) -> str:
 # identify its own table (the CLI warns when they differ).
 OPERATING_POINT = ("mesh_frequency", "load_torque", "sensor_rate", "time_step")
 # The header line naming the command path a table holds (the transport it is for).
-COMMAND_PATH = {True: "harmonic (transport blocks: the motor synthesises the ripple)",
-                False: "held samples (transport samples: one held sample per period)"}
+COMMAND_PATH = {True: "harmonic", False: "held samples"}
+
+
+def _command_path(transport: Transport) -> str:
+    if transport.blocks:
+        return (f"{COMMAND_PATH[True]} (transport blocks of {transport.block_size}: the "
+                "motor synthesises the ripple)")
+    return f"{COMMAND_PATH[False]} (transport samples: one held sample per period)"
 
 
 def describe(params: RigParameters, settings: ChirpSettings,
@@ -150,7 +156,7 @@ def describe(params: RigParameters, settings: ChirpSettings,
             f"{settings.f_low:g}-{settings.f_high:g} Hz, {settings.amplitude:g} N m, "
             f"{settings.sweep_time:g} s, Welch {settings.resolution:g} Hz, baseline subtracted\n"
             f"operating point: {point}\n"
-            f"command path: {COMMAND_PATH[transport.blocks]}\n"
+            f"command path: {_command_path(transport)}\n"
             "unit: error signal unit per N m of torque-ripple command")
 
 
@@ -159,7 +165,8 @@ def command_path_of(path: str) -> bool | None:
     for line in read_text_file(Path(path), "secondary path").splitlines():
         if line.startswith("# command path:"):
             text = line.split(":", 1)[1].strip()
-            return next((b for b, name in COMMAND_PATH.items() if name == text), None)
+            return next((b for b, name in COMMAND_PATH.items() if text.startswith(name)),
+                        None)
     return None
 
 

@@ -59,8 +59,8 @@ def test_report_compares_the_transports(study) -> None:
     c = s.transports
     for run in ("A", "B", "C"):
         for transport in ("samples", "blocks"):
-            # Both transports remove the own error's orders and converge near the
-            # design's 2 / kappa ln 10 = 0.23 s.
-            assert min(c.attenuation[run, transport]) > 60, (run, transport)
+            # Both transports remove the own error's orders (beyond 40 dB: "removed",
+            # the report's measure) and converge near the design's 2 / kappa ln 10 = 0.23 s.
+            assert min(c.attenuation[run, transport]) > 40, (run, transport)
             assert 0.15 < c.convergence[run, transport] < 0.35, (run, transport)
         assert f"| {run} | `" in text

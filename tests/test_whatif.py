@@ -35,7 +35,9 @@ DURATION = 1.7  # [s]
 
 @pytest.fixture(scope="module", params=["blocks", "samples"])
 def transport(request: pytest.FixtureRequest) -> Transport:
-    return Transport(request.param)
+    # Blocks of 10 (a 1 kHz speed loop): at 20 the rig's floor is set by the speed loop
+    # (its 500 Hz rate folds orders 2 and 3 onto 100 Hz), which the what-if leaves out.
+    return Transport(request.param, 10)
 
 
 @pytest.fixture(scope="module")
