@@ -25,7 +25,8 @@ from gear_whine_ros.errors import GearWhineError
 from gear_whine_ros.rig_launcher import RigRun, run_rig
 from gear_whine_ros.rig_report import completeness
 
-DOMAIN = 190
+DOMAINS = iter(range(190, 233))  # a fresh ROS domain per run: a graph that just ended
+#                                  stays in its domain's discovery for a while
 RATES = (20_000.0, 15_000.0, 10_000.0, 5_000.0, 2_000.0, 1_000.0)
 HELD = 1e-3  # late blocks at most
 # Blocks per second tried at most: each block costs the plant about 0.25 ms of publishing
@@ -48,7 +49,7 @@ def lockstep(seconds: float, blocks: list[int]) -> None:
     for label, transport, size in _setups(blocks):
         for compose in (False, True):
             with tempfile.TemporaryDirectory() as tmp:
-                run = run_rig("B", seconds, Path(tmp) / "run", domain_id=DOMAIN, echo=False,
+                run = run_rig("B", seconds, Path(tmp) / "run", domain_id=next(DOMAINS), echo=False,
                               transport=transport, block_size=size, compose=compose)
                 _, _, missing = completeness(run, read_rig_bag(run.bag))
             s = run.summary
@@ -67,7 +68,7 @@ def realtime(seconds: float, blocks: list[int], rates: list[float]) -> None:
             with tempfile.TemporaryDirectory() as tmp:
                 try:
                     run = run_rig("B", seconds, Path(tmp) / "run", mode="realtime", rate=rate,
-                                  domain_id=DOMAIN, echo=False, transport=transport,
+                                  domain_id=next(DOMAINS), echo=False, transport=transport,
                                   block_size=size)
                 except GearWhineError as exc:  # a speed loop too slow, a run far behind
                     print(f"realtime {rate:6.0f} Hz, {label}: NOT held ({exc})", flush=True)

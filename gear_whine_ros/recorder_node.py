@@ -13,9 +13,10 @@ each (ros.taps).
 
 The recorder tells the plant how far it got (/recorder/progress: the latest tick it
 holds), so in lock-step the plant never outruns it by more than the topics' history.
-Ticks are written HOLD behind the newest (weights from another node may come a little
-later than the ticks they follow). On SIGINT/SIGTERM it takes what is still arriving
-(until the topics are quiet, at most DRAIN_LIMIT) and finalises the bag. A chunk is
+Ticks are written HOLD of simulated time behind the newest and HOLD_WALL after they
+came (weights from another node may come later than the ticks they follow), all of
+them once nothing has come for QUIET. On SIGINT/SIGTERM it takes what is still
+arriving (until the topics are quiet, at most DRAIN_LIMIT) and finalises the bag. A chunk is
 closed at 1 MiB, or after `chunk_period` at the first moment nothing waits to be
 recorded, and handed to the OS at once, so after a SIGKILL the bag holds everything up
 to then (`gear-whine bag repair`); a write error (disk full) stops the recorder with
@@ -67,7 +68,9 @@ PROGRESS_EVERY = 0.01  # [s] wall clock between progress messages, at most
 POLL = 0.001  # [s] wait when nothing has arrived
 QUIET = 0.3  # [s] without a message before a stopping recorder closes the bag
 DRAIN_LIMIT = 5.0  # [s] longest a stopping recorder keeps taking messages
-HOLD = 0.2  # [s of simulated time] ticks wait this long for their weights
+HOLD = 0.2  # [s of simulated time] ticks wait this long for their weights,
+HOLD_WALL = 2.0  # [s] and this long since they came: a slow lock-step run, or a
+#                  discovery that completes late under load, brings weights later
 WRITE_EVERY = 0.1  # [s of simulated time] ticks gathered before a write
 
 
@@ -98,6 +101,8 @@ class RecorderNode(Node):
         self.chunk_closed_at = self.taken_at = time.monotonic()
         self.latest_stamp = 0
         self.timing: deque[tuple[int, bytes]] = deque()  # written once their tick is
+        self.arrivals: deque[tuple[int, float]] = deque()  # (latest tick, when it came)
+        self.written_arrival = -1  # [ns] the latest tick that came HOLD_WALL ago
         self.malformed: dict[str, int] = {}
         self.progress_pub = self.create_publisher(Int64, RECORDER_PROGRESS.name,
                                                   qos(RECORDER_PROGRESS))
@@ -117,6 +122,7 @@ class RecorderNode(Node):
                 self.assembler.add_ticks(stamps, rows[:, 1 : 1 + kn.N_OUT],
                                          rows[:, 1 + kn.N_OUT :])
                 self.latest_stamp = max(self.latest_stamp, int(stamps[-1]))
+                self.arrivals.append((self.latest_stamp, time.monotonic()))
                 return
         elif topic == RIG_TIMING.name:
             self.timing.append((self.latest_stamp, data))
@@ -150,8 +156,14 @@ class RecorderNode(Node):
 
     # ---------------------------------------------------------------- writing
     def write(self, flush: bool = False) -> None:
-        """Write the complete ticks (all with `flush`), then the timing they precede."""
-        ticks = self.assembler.take(flush)
+        """Write the ticks held long enough (all with `flush`), then the timing they
+        precede."""
+        old = time.monotonic() - HOLD_WALL
+        upto = -1
+        while self.arrivals and self.arrivals[0][1] <= old:
+            upto = self.arrivals.popleft()[0]
+        self.written_arrival = max(self.written_arrival, upto)
+        ticks = self.assembler.take(flush, self.written_arrival)
         if len(ticks):
             self.writer.write(ticks_batch(ticks, with_weights=len(ticks.weights_stamps) > 0))
         while self.timing and (flush or self.timing[0][0] <= self.assembler.written):
@@ -159,9 +171,11 @@ class RecorderNode(Node):
             self.writer.write_raw(RIG_TIMING.name, max(stamp, 0), data)
 
     def ready(self) -> bool:
-        """Enough ticks beyond the hold for a write."""
-        beyond = self.assembler.complete - self.assembler.written - self.assembler.hold_ns
-        return beyond >= WRITE_EVERY * 1e9
+        """Enough ticks beyond the holds for a write."""
+        old = time.monotonic() - HOLD_WALL
+        due = max((s for s, t in self.arrivals if t <= old), default=self.written_arrival)
+        beyond = min(self.assembler.complete - self.assembler.hold_ns, due)
+        return beyond - self.assembler.written >= WRITE_EVERY * 1e9
 
     def update_progress(self) -> None:
         """Publish the latest tick held on both block streams, when it moved."""

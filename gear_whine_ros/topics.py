@@ -311,7 +311,11 @@ GRAPH_TOPICS: tuple[TopicSpec, ...] = (RIG_TIMING, RECORDER_PROGRESS)
 
 # How samples and commands travel between the plant and its controllers (transport.py
 # holds the layouts): not part of a recording's data, which holds the per-sample topics
-# above, one message per sample, whatever the transport.
+# above, one message per sample, whatever the transport. What the recorder takes is
+# transient-local: a recorder whose matching with a publisher completes after that
+# publisher's first messages (discovery under load takes seconds here) still gets them.
+RECORDED_QOS = TopicQos(reliability="reliable", history="keep_last", depth=1000,
+                        durability="transient_local")
 SENSOR_BLOCK = TopicSpec(
     "/rig/sensor_block",
     "std_msgs/msg/Float64MultiArray",
@@ -327,6 +331,7 @@ RECORD_BLOCK = TopicSpec(
     "for the recorder, every transport: the sensor block's columns plus what the motor "
     "applied from each sample on, steady_torque, torque_ripple, drive_torque [N m] "
     "(transport.RECORD_COLUMNS), once the commands answering the block are known",
+    qos=RECORDED_QOS,
     per_tick=False,
 )
 RIPPLE_COEFFICIENTS = TopicSpec(
@@ -335,6 +340,7 @@ RIPPLE_COEFFICIENTS = TopicSpec(
     None,
     "blocks: the FxLMS's harmonic coefficients, one row per order: time (in force from), "
     "phase_joint, phase_teeth, limit [N m], gain, order, w_cos, w_sin [N m]",
+    qos=RECORDED_QOS,
     per_tick=False,
 )
 FXLMS_COEFFICIENTS = TopicSpec(
@@ -344,6 +350,7 @@ FXLMS_COEFFICIENTS = TopicSpec(
     "the FxLMS's weights for the recorder when its command is not "
     "/drive/ripple_coefficients (samples transport: every tenth tick; a drive over CAN: "
     "every block), laid out as /drive/ripple_coefficients",
+    qos=RECORDED_QOS,
     per_tick=False,
 )
 RIPPLE_SAMPLES = TopicSpec(

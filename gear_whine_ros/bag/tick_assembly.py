@@ -141,9 +141,14 @@ class TickAssembler:
             return
         self.weights.add(np.array([stamp]), np.asarray(weights)[None, :])
 
-    def take(self, flush: bool = False) -> Ticks:
-        """The ticks `hold_ns` behind the newest (all of them with `flush`)."""
-        upto = self.ticks.last if flush else self.ticks.last - self.hold_ns
+    def take(self, flush: bool = False, upto: int | None = None) -> Ticks:
+        """The ticks `hold_ns` behind the newest and up to `upto` [ns] if given (all of
+        them with `flush`)."""
+        if flush:
+            upto = self.ticks.last
+        else:
+            held = self.ticks.last - self.hold_ns
+            upto = held if upto is None else min(upto, held)
         stamps, values = self.ticks.take(upto)
         last = int(stamps[-1]) if len(stamps) else self.written
         w_stamps, w = self.weights.take(max(last, upto))
