@@ -1,10 +1,13 @@
 """A subscriber in its own process for replay tests: records what arrives, as JSON.
 
-    python bag_listener.py OUT.json SECONDS TOPIC:TYPE [TOPIC:TYPE ...]
+    python bag_listener.py OUT.json SECONDS [--matched] TOPIC:TYPE [TOPIC:TYPE ...]
 
 Subscribes raw (reliable, depth 1000) to each topic; writes, per message in arrival
 order, the topic, the bytes (hex) and the arrival time [s, monotonic], after
 SECONDS of quiet after the last message (or FIRST_WAIT without any message).
+With --matched it says "ready" only once every subscription has matched a publisher
+(for publishers that already run: discovery between two processes can take seconds,
+and what they publish before it is lost to this listener).
 """
 
 from __future__ import annotations
@@ -19,21 +22,30 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from gear_whine_ros.ros.messages import import_message_class
 
-FIRST_WAIT = 30.0  # [s] longest wait for the first message
+FIRST_WAIT = 80.0  # [s] longest wait for the first message (a cold start compiles first)
 
 
 def main(out: str, quiet: float, topics: list[str]) -> int:
+    matched = topics[:1] == ["--matched"]
+    topics = topics[1:] if matched else topics
     rclpy.init()
     node = rclpy.create_node("bag_listener")
     got: list[tuple[str, str, float]] = []
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    subscriptions = []
     for spec in topics:
         name, msgtype = spec.split(":")
 
         def on_message(data: bytes, name: str = name) -> None:
             got.append((name, data.hex(), time.monotonic()))
 
-        node.create_subscription(import_message_class(msgtype), name, on_message, qos, raw=True)
+        subscriptions.append(node.create_subscription(
+            import_message_class(msgtype), name, on_message, qos, raw=True))
+    start = time.monotonic()
+    while matched and not all(s.get_publisher_count() for s in subscriptions):
+        if time.monotonic() - start > FIRST_WAIT:
+            break  # no publisher: the test finds nothing received
+        rclpy.spin_once(node, timeout_sec=0.01)
     print("ready", flush=True)
     start = last = time.monotonic()
     while time.monotonic() - (last if got else start) < (quiet if got else FIRST_WAIT):

@@ -32,7 +32,11 @@ DOMAIN_ID = 177
 TIMEOUT = 120.0  # [s] bound of every process here (a cold numba cache compiles first)
 CONTROL_START = 0.2  # [s]
 SAMPLES = Transport("samples")  # a baseline bag of the paper's timing, a ripple per tick
-DURATION = 0.4  # [s] of the baseline bag
+DURATION = 0.3  # [s] of the baseline bag
+# Slow enough that a loaded 2-core machine takes every tick: a reliable KEEP_LAST writer
+# drops what a lagging reader has not taken once its history is full (measured: at 0.25
+# ticks went missing beside two busy processes, at 0.1 none did).
+REPLAY_RATE = 0.1
 
 
 def _env() -> dict[str, str]:
@@ -53,20 +57,21 @@ def _stop(proc: subprocess.Popen) -> None:
 def test_replayed_bag_into_the_observer_node_answers_like_the_whatif(tmp_path: Path) -> None:
     bag = tmp_path / "baseline"
     simulate(RigParameters(), DURATION, out=bag, progress=False, transport=SAMPLES)
-    listener = subprocess.Popen(
-        [sys.executable, str(LISTENER), str(tmp_path / "got.json"), "3",
-         f"{TORQUE_RIPPLE.name}:{TORQUE_RIPPLE.msgtype}"],
-        env=_env(), stdout=subprocess.PIPE, text=True)
     node = subprocess.Popen(
         [sys.executable, "-m", "gear_whine_ros.fxlms_node", "--ros-args",
          "-p", "observer:=true", "-p", f"control_start:={CONTROL_START}",
          "-p", "transport:=samples"],
         env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # Ready once it has matched the node's ripple publisher: nothing is lost to discovery.
+    listener = subprocess.Popen(
+        [sys.executable, str(LISTENER), str(tmp_path / "got.json"), "3", "--matched",
+         f"{TORQUE_RIPPLE.name}:{TORQUE_RIPPLE.msgtype}"],
+        env=_env(), stdout=subprocess.PIPE, text=True)
     try:
         assert listener.stdout is not None and listener.stdout.readline().strip() == "ready"
         # The replay waits until the node subscribes to both topics (it compiles first).
         replay = subprocess.run(
-            [sys.executable, "-m", "gear_whine_ros", "replay", str(bag), "--rate", "0.25",
+            [sys.executable, "-m", "gear_whine_ros", "replay", str(bag), "--rate", str(REPLAY_RATE),
              "--topics", ENCODER.name, GEAR_BEARING_IMU.name,
              "--wait-for-subscribers", str(TIMEOUT)],
             env=_env(), capture_output=True, text=True, timeout=TIMEOUT, check=False)
@@ -86,10 +91,9 @@ def test_replayed_bag_into_the_observer_node_answers_like_the_whatif(tmp_path: P
         transport=SAMPLES)
     expected = dict(zip(np.round(rec.time * 1e9).astype(np.int64).tolist(), w.ripple,
                         strict=True))
-    # Every tick from the controller's start on was answered (before it: zeros, and
-    # the first ones may be lost to discovery), each as the what-if computes it.
-    controlled = [t for t in expected if t >= CONTROL_START * 1e9]
-    assert set(controlled) <= set(stamps.tolist())
+    # Every tick was answered once, in order (the listener and the replay both waited
+    # for their matches), each as the what-if computes it.
+    assert stamps.tolist() == list(expected)
     np.testing.assert_allclose(torques, [expected[t] for t in stamps.tolist()],
                                rtol=1e-12, atol=1e-15)
     assert np.max(np.abs(torques)) > 0.05  # it did adapt
