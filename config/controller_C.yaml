@@ -2,7 +2,7 @@
 # Use after rig.yaml: --params-file rig.yaml --params-file controller_C.yaml
 plant_node:
   ros__parameters:
-    fxlms: true                # wait for the FxLMS's /drive/torque_ripple every tick
+    fxlms: true                # wait for the FxLMS's command every block (tick with samples)
 fxlms_node:
   ros__parameters:
     error_signal: pinion_angular_acceleration
@@ -12,4 +12,7 @@ fxlms_node:
     output_limit: 20.0         # [N m] |y| at most
     control_start: 0.5         # [s] simulated: baseline before, control after
     weights_every: 10          # /fxlms/weights after every 10th tick
-    secondary_path: ""         # empty: the shipped table config/secondary_path_pinion_angular_acceleration.csv
+    secondary_path: ""         # empty: the shipped table of the transport, config/secondary_path[_harmonic]_pinion_angular_acceleration.csv
+recorder_node:
+  ros__parameters:
+    fxlms: true                # start once the FxLMS's weights publisher is matched

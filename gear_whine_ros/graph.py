@@ -42,7 +42,7 @@ def _names(*classes: type) -> frozenset[str]:
 
 FXLMS_NODE_OPTIONS = frozenset({"secondary_path", "control_start", "weights_every", "observer"})
 RECORDER = NodeSpec("recorder_node", "gear_whine_ros.recorder_node",
-                    frozenset({"output", "chunk_period", "sensor_rate"})
+                    frozenset({"output", "chunk_period", "sensor_rate", "fxlms"})
                     | _names(Transport))
 PID = NodeSpec("pid_node", "gear_whine_ros.pid_node",
                _names(RigParameters, PidGains, Transport))
@@ -162,9 +162,11 @@ def validate(controller: str, params: dict[str, dict[str, Any]]) -> GraphSetup:
                 raise ParameterError(f"{node} and plant_node disagree on the parameter(s) "
                                      f"{', '.join(differs)}: put them under '/**'")
     options = PlantOptions.from_mapping(_pick(plant, PlantOptions), origin="plant_node")
-    if options.fxlms != (controller != "none"):
-        raise ParameterError(f"plant_node parameter 'fxlms' = {options.fxlms} does not match "
-                             f"controller {controller}")
+    for node, fxlms in (("plant_node", options.fxlms),
+                        ("recorder_node", params["recorder_node"].get("fxlms", True))):
+        if fxlms != (controller != "none"):
+            raise ParameterError(f"{node} parameter 'fxlms' = {fxlms} does not match "
+                                 f"controller {controller}")
     gains = PidGains.from_mapping(_pick(params["pid_node"], PidGains), origin="pid_node")
     check_loop_rate(gains, rig.motor_side_inertia, rig.sensor_period * transport.control_block)
     fxlms = None

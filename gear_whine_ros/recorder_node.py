@@ -13,6 +13,9 @@ each (ros.taps).
 
 The recorder tells the plant how far it got (/recorder/progress: the latest tick it
 holds), so in lock-step the plant never outruns it by more than the topics' history.
+With `fxlms` (an FxLMS sends weights) it announces /recorder/progress only once it has
+matched the publisher of those weights: the plant waits for that publisher before it
+starts, and discovery between two processes can take seconds, longer than a short run.
 Ticks are written HOLD of simulated time behind the newest and HOLD_WALL after they
 came (weights from another node may come later than the ticks they follow), all of
 them once nothing has come for QUIET. On SIGINT/SIGTERM it takes what is still
@@ -94,6 +97,11 @@ class RecorderNode(Node):
                              "sensor rate [Hz] (the rig's): the ticks whose weights are "
                              "recorded")
         self.period_ns = RigParameters(sensor_rate=float(rate)).sensor_period * 1e9
+        self.fxlms = declare_value(self, "fxlms", True, "an FxLMS node sends weights: "
+                                   "announce /recorder/progress (the plant waits for it) "
+                                   "only once their publisher is matched")
+        if not isinstance(self.fxlms, bool):
+            raise ParameterError(f"parameter 'fxlms' = {self.fxlms!r} must be true or false")
         self.writer = RigBagWriter(output, extra_topics=(RIG_TIMING,))
         self.assembler = TickAssembler(hold_ns=round(HOLD * 1e9))
         self.record_wire = BlockWire(SAMPLE_ROWS, RECORD_COLUMNS)
@@ -104,8 +112,7 @@ class RecorderNode(Node):
         self.arrivals: deque[tuple[int, float]] = deque()  # (latest tick, when it came)
         self.written_arrival = -1  # [ns] the latest tick that came HOLD_WALL ago
         self.malformed: dict[str, int] = {}
-        self.progress_pub = self.create_publisher(Int64, RECORDER_PROGRESS.name,
-                                                  qos(RECORDER_PROGRESS))
+        self.progress_pub = None  # created once the weights' publisher is matched
         self.progress = -1
         self.progress_sent_at = 0.0
         # The loop takes the messages itself, all that have arrived, every POLL s.
@@ -177,8 +184,19 @@ class RecorderNode(Node):
         beyond = min(self.assembler.complete - self.assembler.hold_ns, due)
         return beyond - self.assembler.written >= WRITE_EVERY * 1e9
 
+    def announced(self) -> bool:
+        """Whether /recorder/progress is out (with `fxlms`: once the weights' publisher,
+        either coefficient topic's, is matched)."""
+        if self.progress_pub is None and (not self.fxlms or any(
+                self.taps.subscriptions[name].get_publisher_count() for name in COEFFICIENTS)):
+            self.progress_pub = self.create_publisher(Int64, RECORDER_PROGRESS.name,
+                                                      qos(RECORDER_PROGRESS))
+        return self.progress_pub is not None
+
     def update_progress(self) -> None:
         """Publish the latest tick held on both block streams, when it moved."""
+        if not self.announced():
+            return
         progress = self.assembler.complete
         now = time.monotonic()
         if progress != self.progress and now - self.progress_sent_at >= PROGRESS_EVERY:

@@ -76,6 +76,13 @@ def test_plant_without_fxlms_for_a_controller_is_refused(tmp_path: Path) -> None
         validate("B", load_graph_parameters((*parameter_files("B"), extra)))
 
 
+def test_recorder_waiting_for_weights_without_fxlms_is_refused(tmp_path: Path) -> None:
+    extra = _file(tmp_path, "recorder_node:\n  ros__parameters:\n    fxlms: true\n")
+    with pytest.raises(ParameterError, match="recorder_node parameter 'fxlms' = True does "
+                       "not match controller none"):
+        validate("none", load_graph_parameters((*parameter_files("none"), extra)))
+
+
 def test_bad_plant_option_names_the_parameter(tmp_path: Path) -> None:
     extra = _file(tmp_path, "plant_node:\n  ros__parameters:\n    mode: sometimes\n")
     with pytest.raises(ParameterError, match="'mode' = 'sometimes' is not one of lockstep"):

@@ -1,0 +1,78 @@
+"""recorder_node announces /recorder/progress (the plant starts once it sees it) only
+when it can record the weights: with `fxlms` once it has matched their publisher, so a
+short run never ends before the recorder and the FxLMS discovered each other.
+
+The recorder runs as a process of its own on the test's own ROS domain; the test stops
+only that process, by its PID.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from std_msgs.msg import Float64MultiArray
+
+from gear_whine_ros.ros.runtime import qos
+from gear_whine_ros.topics import FXLMS_COEFFICIENTS, RECORD_BLOCK, RECORDER_PROGRESS
+from tests.ros.ros_domain import ros_domain
+
+REPO = Path(__file__).resolve().parents[2]
+DOMAINS = {False: 193, True: 194}  # by the recorder's `fxlms`
+TIMEOUT = 60.0  # [s] bound of every wait here (a cold start compiles first)
+WITHOUT = 2.0  # [s] a recorder that waits for weights stays silent this long at least
+
+
+def _start(out: Path, domain: int, fxlms: bool) -> subprocess.Popen:
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "PYTHONPATH": str(REPO),
+           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    return subprocess.Popen(
+        [sys.executable, "-m", "gear_whine_ros.recorder_node", "--ros-args",
+         "-p", f"output:={out}", "-p", f"fxlms:={str(fxlms).lower()}"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _wait(until) -> bool:
+    deadline = time.monotonic() + TIMEOUT
+    while time.monotonic() < deadline:
+        if until():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+@pytest.mark.parametrize("fxlms", [False, True])
+def test_progress_is_announced_once_the_weights_can_be_recorded(tmp_path: Path,
+                                                                fxlms: bool) -> None:
+    with ros_domain(DOMAINS[fxlms]):
+        import rclpy
+
+        node = rclpy.create_node("recorder_start_probe")
+        recorder = _start(tmp_path / "bag", DOMAINS[fxlms], fxlms)
+        try:
+            assert _wait(lambda: node.count_subscribers(RECORD_BLOCK.name) > 0), \
+                "the recorder never subscribed"
+            if fxlms:
+                silent_until = time.monotonic() + WITHOUT
+                while time.monotonic() < silent_until:
+                    assert node.count_publishers(RECORDER_PROGRESS.name) == 0
+                    time.sleep(0.05)
+                # The FxLMS's report of its weights appears.
+                node.create_publisher(Float64MultiArray, FXLMS_COEFFICIENTS.name,
+                                      qos(FXLMS_COEFFICIENTS))
+            assert _wait(lambda: node.count_publishers(RECORDER_PROGRESS.name) > 0)
+        finally:
+            recorder.send_signal(signal.SIGINT)  # the process this test started, by its PID
+            try:
+                _, err = recorder.communicate(timeout=TIMEOUT)
+            finally:
+                if recorder.poll() is None:
+                    recorder.kill()
+                    recorder.wait()
+            node.destroy_node()
+        assert recorder.returncode == 0, err
