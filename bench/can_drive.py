@@ -1,4 +1,4 @@
-"""What the CAN path costs against the ideal motor (issue 6): attenuation of the error
+"""What the CAN path costs against the ideal motor: attenuation of the error
 signal with controller B, over python-can's virtual bus to the emulated ODrive.
 
   python bench/can_drive.py [--seconds 2.5]

@@ -1,6 +1,6 @@
 """Benchmark: offline closed loop plant + PID + FxLMS at 10 kHz, and `gear-whine reproduce`.
 
-Run: python bench/control.py   (prints figures; the targets are from issue 3)
+Run: python bench/control.py   (prints each figure beside its target)
 Each real-time factor is the best of three repetitions (the machine is noisy).
 """
 

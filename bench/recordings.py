@@ -1,4 +1,4 @@
-"""Benchmarks of recordings (issue 5): recorder throughput, analysis time.
+"""Benchmarks of recordings: recorder throughput, analysis time.
 
   python bench/recordings.py recorder [--seconds 5] [--rates 1000 2000 4000 6000 8000 0]
   python bench/recordings.py analyze [--seconds 10]

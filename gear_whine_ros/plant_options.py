@@ -25,7 +25,7 @@ class PlantOptions:
     mode: str = _spec("lockstep", "-", "lockstep: advance a tick once every controller has "
                       "answered it (simulation time on /clock, deterministic); realtime: "
                       "paced by the wall clock, never waits, applies the latest command",
-                      "issue 4", choices=MODES)
+                      "chosen", choices=MODES)
     duration: float = _spec(0.0, "s", "simulated time to run, then stop (0: until stopped)",
                             "chosen", low=0.0, high=1e6)
     fxlms: bool = _spec(True, "-", "an FxLMS node answers every tick (samples transport: "

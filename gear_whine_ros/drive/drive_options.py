@@ -29,7 +29,7 @@ class DriveOptions:
 
     sink: str = _spec("topic", "-", "topic: /drive/torque_ripple (the emulated motor); "
                       "odrive: ODrive CANSimple frames; cia402: CANopen CiA 402 cyclic "
-                      "synchronous torque (RPDO1: target torque INT16 per mille)", "issue 6",
+                      "synchronous torque (RPDO1: target torque INT16 per mille)", "chosen",
                       choices=SINKS)
     interface: str = _spec("virtual", "-", "python-can interface (virtual: in-process bus; "
                            "socketcan on a rig)", "python-can")
@@ -56,10 +56,10 @@ class DriveOptions:
                              "and back (enable)", "chosen", low=0.0, low_open=True, high=10.0)
     enabled: bool = _spec(True, "-", "the ripple is sent (false: faded out); may be set at "
                           "run time: ros2 param set /fxlms_node drive.enabled false",
-                          "issue 6")
+                          "chosen")
     emulated_drive: bool = _spec(True, "-", "run the drive's far side in this process on the "
                                  "virtual bus and publish the torque it applies as "
-                                 "/drive/torque_ripple (false: a real drive)", "issue 6")
+                                 "/drive/torque_ripple (false: a real drive)", "chosen")
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
