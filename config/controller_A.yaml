@@ -11,7 +11,7 @@ fxlms_node:
     leakage: 0.0               # lambda [1/s]
     output_limit: 20.0         # [N m] |y| at most
     control_start: 0.5         # [s] simulated: baseline before, control after
-    weights_every: 10          # /fxlms/weights after every 10th tick
+    weights_every: 10          # /fxlms/weights (viewers) after each block holding a 10th tick
     secondary_path: ""         # empty: the shipped table of the transport, config/secondary_path[_harmonic]_gear_angular_acceleration.csv
 recorder_node:
   ros__parameters:

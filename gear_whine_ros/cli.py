@@ -340,16 +340,11 @@ def _warn_operating_point(table: str, run: dict[str, float], tolerance: float = 
 
 
 def _warn_command_path(table: str, blocks: bool) -> None:
-    """Warn if the table holds the other transport's command path (its phase is off)."""
-    from gear_whine_ros.identification import command_path_of
+    """Warn if the table holds the other transport's command path."""
+    from gear_whine_ros.control.secondary_path import command_path_mismatch
 
-    recorded = command_path_of(table)
-    if recorded is not None and recorded != blocks:
-        kind = "harmonic" if recorded else "held-sample"
-        warnings.warn(f"secondary path {table} holds the {kind} command path, the run uses "
-                      f"transport {'blocks' if blocks else 'samples'}: its phase is off by "
-                      "the hold (identify one for this transport: gear-whine identify "
-                      "--transport)", stacklevel=3)
+    if (message := command_path_mismatch(table, blocks)) is not None:
+        warnings.warn(message, stacklevel=3)
 
 
 def _whatif(args: argparse.Namespace) -> int:

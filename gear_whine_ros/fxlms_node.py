@@ -42,7 +42,7 @@ from std_msgs.msg import Float64MultiArray
 from gear_whine_ros.closed_loop import ERROR_COLUMNS
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
 from gear_whine_ros.control.observer import Observer
-from gear_whine_ros.control.secondary_path import load_secondary_path
+from gear_whine_ros.control.secondary_path import command_path_mismatch, load_secondary_path
 from gear_whine_ros.drive.drive_options import DriveOptions
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics.motor import HarmonicRipple
@@ -114,6 +114,8 @@ class FxlmsNode(Node):
         self.enable_tick = round(self.control_start / self.period)
         path = load_secondary_path(table or secondary_path_file(config.error_signal,
                                                                   self.transport.blocks))
+        if table and (message := command_path_mismatch(table, self.transport.blocks)):
+            self.get_logger().warning(message)
         self.controller = FxlmsController(config, path, rig.sensor_period, rig.teeth_gear,
                                           rig.mesh_frequency)
         # Compile (or load) the update before the node appears on the graph (see pid_node).

@@ -162,6 +162,7 @@ def validate(controller: str, params: dict[str, dict[str, Any]]) -> GraphSetup:
                 raise ParameterError(f"{node} and plant_node disagree on the parameter(s) "
                                      f"{', '.join(differs)}: put them under '/**'")
     options = PlantOptions.from_mapping(_pick(plant, PlantOptions), origin="plant_node")
+    options.check_recorder_window(transport.control_block)
     for node, fxlms in (("plant_node", options.fxlms),
                         ("recorder_node", params["recorder_node"].get("fxlms", True))):
         if fxlms != (controller != "none"):

@@ -30,7 +30,7 @@ from scipy import signal
 from gear_whine_ros.closed_loop import ERROR_COLUMNS
 from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
 from gear_whine_ros.control.pid import PidGains
-from gear_whine_ros.control.secondary_path import SecondaryPath
+from gear_whine_ros.control.secondary_path import COMMAND_PATH, SecondaryPath
 from gear_whine_ros.errors import InputFileError, read_text_file
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.parameters import RigParameters
@@ -136,8 +136,6 @@ def error_signal_of(controller: str) -> str:
 # Parameters recorded in a table's header: a run at another operating point should
 # identify its own table (the CLI warns when they differ).
 OPERATING_POINT = ("mesh_frequency", "load_torque", "sensor_rate", "time_step")
-# The header line naming the command path a table holds (the transport it is for).
-COMMAND_PATH = {True: "harmonic", False: "held samples"}
 
 
 def _command_path(transport: Transport) -> str:
@@ -158,16 +156,6 @@ def describe(params: RigParameters, settings: ChirpSettings,
             f"operating point: {point}\n"
             f"command path: {_command_path(transport)}\n"
             "unit: error signal unit per N m of torque-ripple command")
-
-
-def command_path_of(path: str) -> bool | None:
-    """True (harmonic) or False (held samples) from a table's header; None: not stated."""
-    for line in read_text_file(Path(path), "secondary path").splitlines():
-        if line.startswith("# command path:"):
-            text = line.split(":", 1)[1].strip()
-            return next((b for b, name in COMMAND_PATH.items() if text.startswith(name)),
-                        None)
-    return None
 
 
 def operating_point_of(path: str) -> dict[str, float]:

@@ -5,13 +5,14 @@ Transport (transport.py; parameters `transport`, `block_size`, shared by the gra
 * blocks (default): the plant integrates a block of block_size sensor periods under
   the commands answering the previous block (the steady torque held, the torque ripple
   synthesised at every physics step from the FxLMS's harmonic coefficients, or held
-  from a drive's frames), then publishes /rig/sensor_block, and the previous block's
-  /rig/record_block (its samples with the torques applied from each on, for the
-  recorder); the per-sample topics go out at `monitor_rate` for ROS tools.
+  from a drive's frames), then publishes /rig/sensor_block and gathers the previous
+  block's record rows (its samples with the torques applied from each on, for the
+  recorder's /rig/record_block); the per-sample topics go out at `monitor_rate` for ROS tools.
 * samples: every tick goes out as a sensor block of one sample (and on the per-sample
   topics, to whoever subscribes), the PID and the FxLMS answer it, and M_d = T_s + y
-  is applied over the next period (the paper's timing); the record blocks are
-  gathered over block_size ticks.
+  is applied over the next period (the paper's timing).
+
+Either way the record rows go out in batches (ros.plant_outputs.RECORD_BATCH).
 
 Timing mode (`mode`):
 
@@ -93,8 +94,9 @@ class PlantNode(Node):
         self.period_ns = round(self.plant.period * 1e9)
         self.block_ns = self.period_ns * self.block
         clock_every = max(1, round(self.rig.sensor_rate / self.options.clock_rate))
-        self.outputs = PlantOutputs(self, self.plant.period, self.transport.block_size,
-                                    clock_every, self.transport.blocks)
+        self.options.check_recorder_window(self.block)
+        self.outputs = PlantOutputs(self, self.plant.period, self.block, clock_every,
+                                    self.transport.blocks, self.options.recorder_window)
         self.timing_pub = self.create_publisher(Float64MultiArray, RIG_TIMING.name,
                                                 qos(RIG_TIMING))
         # What the PID's preset answers before its first block (control.pid.preset).
@@ -272,6 +274,8 @@ class PlantNode(Node):
             due = time.perf_counter() + period
             next_stats = due + self.options.stats_period
             while not stopped() and (last is None or self.plant.ticks < last):
+                if time.perf_counter() >= due:
+                    self.drain(spin)  # running late: still every command that has come
                 while (now := time.perf_counter()) < due:  # commands arrive meanwhile
                     spin(due - now)
                 start_stamp = self.stamp(self.plant.ticks)

@@ -94,3 +94,11 @@ class PlantOptions:
             return cls(**kwargs)
         except ParameterError as exc:
             raise ParameterError(f"{origin}: {exc}") from None
+
+    def check_recorder_window(self, control_block: int) -> None:
+        """A lock-step recorder window must hold two control blocks: a block's record
+        goes out with the next one, and a smaller window waits for rows not sent yet."""
+        if self.recorder and self.recorder_window < 2 * control_block:
+            raise ParameterError(f"parameter 'recorder_window' = {self.recorder_window} "
+                                 f"must hold two control blocks (>= {2 * control_block} "
+                                 "ticks)")

@@ -136,6 +136,7 @@ class TimingStats:
         self.ages = array("d")  # [blocks] per block, the oldest command's age when applied
         self.late = 0  # blocks integrated with a command that missed its block
         self.latency = array("d")  # [s] per answer received
+        self._marks = (0, 0, 0, 0, 0)  # where the current window starts (window())
 
     def tick(self, due: float, start: float, finish: float, age: float) -> None:
         self.lateness.append(start - due)
@@ -151,14 +152,17 @@ class TimingStats:
         self.latency.append(latency)
 
     def window(self) -> dict[str, float]:
-        """The summary of the blocks and answers since the previous call."""
-        marks = getattr(self, "_marks", (0, 0, 0))
+        """The summary of the blocks and answers since the previous call (the counts of
+        late blocks and commands: since the start)."""
+        lateness, ages, latency, misses, late = self._marks
         part = TimingStats(self.period)
-        part.lateness = self.lateness[marks[0]:]
-        part.work = self.work[marks[0]:]
-        part.ages = self.ages[marks[1]:]
-        part.latency = self.latency[marks[2]:]
-        self._marks = (len(self.lateness), len(self.ages), len(self.latency))
+        part.lateness = self.lateness[lateness:]
+        part.work = self.work[lateness:]
+        part.ages = self.ages[ages:]
+        part.latency = self.latency[latency:]
+        part.misses, part.late = self.misses - misses, self.late - late
+        self._marks = (len(self.lateness), len(self.ages), len(self.latency), self.misses,
+                       self.late)
         return {**part.summary(), "deadline_misses": float(self.misses),
                 "late_commands": float(self.late)}
 

@@ -33,7 +33,6 @@ import sys
 import time
 from collections import deque
 
-import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Int64
 
@@ -61,6 +60,7 @@ from gear_whine_ros.transport import (
     RECORD_COLUMNS,
     SAMPLE_ROWS,
     Transport,
+    harmonic_from_rows,
     stamp_ns,
     weights_due,
 )
@@ -103,7 +103,8 @@ class RecorderNode(Node):
         if not isinstance(self.fxlms, bool):
             raise ParameterError(f"parameter 'fxlms' = {self.fxlms!r} must be true or false")
         self.writer = RigBagWriter(output, extra_topics=(RIG_TIMING,))
-        self.assembler = TickAssembler(hold_ns=round(HOLD * 1e9))
+        self.assembler = TickAssembler(hold_ns=round(HOLD * 1e9),
+                                       period_ns=round(self.period_ns))
         self.record_wire = BlockWire(SAMPLE_ROWS, RECORD_COLUMNS)
         self.coefficient_wire = BlockWire(ORDER_ROWS, COEFFICIENT_COLUMNS)
         self.chunk_closed_at = self.taken_at = time.monotonic()
@@ -145,13 +146,16 @@ class RecorderNode(Node):
         """The weights in an FxLMS's coefficients, after the control blocks that hold a
         tenth tick (the offline runner's)."""
         rows = self.coefficient_wire.decode(data)
-        if rows is None or not np.all(np.isfinite(rows)):
+        try:
+            ripple = harmonic_from_rows(rows) if rows is not None else None
+        except ValueError:
+            ripple = None
+        # Other orders than the first message's would be other columns: not recorded.
+        if ripple is None or not self.learn(weight_fields(ripple.orders)):
             return False
-        last = round(float(rows[0, 0]) * 1e9 / self.period_ns)  # the block's last tick
-        self.learn(weight_fields(rows[:, 5]))
+        last = round(ripple.time * 1e9 / self.period_ns)  # the block's last tick
         if weights_due(last - self.transport.control_block + 1, last):
-            self.assembler.add_weights(stamp_ns(float(rows[0, 0])),
-                                       np.ascontiguousarray(rows[:, 6:8]).ravel())
+            self.assembler.add_weights(stamp_ns(ripple.time), ripple.weights)
         return True
 
     def learn(self, fields: tuple[str, ...]) -> bool:
@@ -180,7 +184,11 @@ class RecorderNode(Node):
     def ready(self) -> bool:
         """Enough ticks beyond the holds for a write."""
         old = time.monotonic() - HOLD_WALL
-        due = max((s for s, t in self.arrivals if t <= old), default=self.written_arrival)
+        due = self.written_arrival
+        for stamp, came in self.arrivals:  # in arrival order, stamps increasing
+            if came > old:
+                break
+            due = stamp
         beyond = min(self.assembler.complete - self.assembler.hold_ns, due)
         return beyond - self.assembler.written >= WRITE_EVERY * 1e9
 

@@ -330,7 +330,8 @@ RECORD_BLOCK = TopicSpec(
     None,
     "for the recorder, every transport: the sensor block's columns plus what the motor "
     "applied from each sample on, steady_torque, torque_ripple, drive_torque [N m] "
-    "(transport.RECORD_COLUMNS), once the commands answering the block are known",
+    "(transport.RECORD_COLUMNS), once the commands answering them are known, in batches "
+    "of 10 ms of simulated time",
     qos=RECORDED_QOS,
     per_tick=False,
 )
@@ -348,8 +349,8 @@ FXLMS_COEFFICIENTS = TopicSpec(
     "std_msgs/msg/Float64MultiArray",
     None,
     "the FxLMS's weights for the recorder when its command is not "
-    "/drive/ripple_coefficients (samples transport: every tenth tick; a drive over CAN: "
-    "every block), laid out as /drive/ripple_coefficients",
+    "/drive/ripple_coefficients (samples transport, a drive over CAN), after each control "
+    "block that holds a tenth tick, laid out as /drive/ripple_coefficients",
     qos=RECORDED_QOS,
     per_tick=False,
 )

@@ -29,8 +29,8 @@ round(time * 1e9), as the plant computes its stamps.
   sensors and the mesh ground truth (SENSOR_COLUMNS: the kernel's output row).
 * /rig/record_block, rows "sample": the same, plus what the motor applied from each
   sample instant on: steady torque T_s, ripple u, M_d = T_s + u [N m]
-  (RECORD_COLUMNS); sent once the commands answering the block are known (with the
-  next block), for the recorder: the bag's ticks, whatever the transport.
+  (RECORD_COLUMNS); sent once the commands answering the block are known (after the
+  next block), in batches, for the recorder: the bag's ticks, whatever the transport.
 * /drive/ripple_coefficients, rows "order": from `time` on (the last sample of the
   block they answer) the motor applies u = clip(gain * sum_h w_cos cos(h phi) +
   w_sin sin(h phi), +-limit), phi = phase_teeth * angle of joint phase_joint

@@ -11,9 +11,11 @@ from pathlib import Path
 
 import pytest
 
+from gear_whine_ros.cli import TRANSPORT_CHOICES
 from gear_whine_ros.cli import main as cli_main
 from gear_whine_ros.control.secondary_path import load_secondary_path
 from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.transport import TRANSPORTS
 
 REPO = Path(__file__).resolve().parents[1]
 M_L_OVER_R_BP = 20.0 / (0.048 * 0.9396926207859084)  # F_N that carries M_L [N], ~443.4
@@ -243,3 +245,7 @@ def test_analyze_a_missing_bag(tmp_path: Path) -> None:
 def test_control_start_must_lie_within_the_run(tmp_path: Path) -> None:
     result = gear_whine("simulate", "--duration", "0.3", "--controller", "B", cwd=tmp_path)
     assert_user_error(result, "--control-start 0.5 must be in [0, 0.3) s")
+
+
+def test_transport_choices_are_the_transports() -> None:
+    assert TRANSPORT_CHOICES == TRANSPORTS  # kept literal in cli.py: --help loads no numba

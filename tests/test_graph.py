@@ -83,6 +83,13 @@ def test_recorder_waiting_for_weights_without_fxlms_is_refused(tmp_path: Path) -
         validate("none", load_graph_parameters((*parameter_files("none"), extra)))
 
 
+def test_recorder_window_below_two_blocks_is_refused(tmp_path: Path) -> None:
+    extra = _file(tmp_path, "plant_node:\n  ros__parameters:\n    recorder_window: 39\n")
+    with pytest.raises(ParameterError, match=r"'recorder_window' = 39 must hold two control "
+                       r"blocks \(>= 40 ticks\)"):
+        validate("B", load_graph_parameters((*parameter_files("B"), extra)))
+
+
 def test_bad_plant_option_names_the_parameter(tmp_path: Path) -> None:
     extra = _file(tmp_path, "plant_node:\n  ros__parameters:\n    mode: sometimes\n")
     with pytest.raises(ParameterError, match="'mode' = 'sometimes' is not one of lockstep"):

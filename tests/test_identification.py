@@ -10,9 +10,12 @@ import numpy as np
 import pytest
 
 from gear_whine_ros.control.fxlms import CONTROLLERS, ERROR_SIGNALS
-from gear_whine_ros.control.secondary_path import load_secondary_path
-from gear_whine_ros.identification import (
+from gear_whine_ros.control.secondary_path import (
+    command_path_mismatch,
     command_path_of,
+    load_secondary_path,
+)
+from gear_whine_ros.identification import (
     identify,
     operating_point_of,
     sine_dwell,
@@ -46,6 +49,8 @@ def test_shipped_table_is_reproduced(identified: dict, signal: str,
     assert point["mesh_frequency"] == 200.0
     assert point["load_torque"] == 20.0
     assert command_path_of(str(file)) is transport.blocks
+    assert command_path_mismatch(str(file), transport.blocks) is None
+    assert "transport" in command_path_mismatch(str(file), not transport.blocks)
 
 
 @pytest.mark.parametrize("controller", sorted(CONTROLLERS))

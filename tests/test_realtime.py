@@ -75,5 +75,11 @@ def test_timing_counts_misses_and_percentiles() -> None:
     assert out["late_commands"] == 50 and out["late_command_fraction"] == pytest.approx(0.5)
     assert out["latency_p99_us"] == pytest.approx(300.0)
     window = s.window()
-    assert window["blocks"] == 100
+    assert window["blocks"] == 100 and window["miss_fraction"] == pytest.approx(0.01)
+    assert window["late_command_fraction"] == pytest.approx(0.5)
+    for k in range(100, 110):  # ten more blocks, on time, on fresh commands
+        s.tick(k * 1e-3, k * 1e-3 + 1e-5, k * 1e-3 + 2e-4, age=0.0)
+    window = s.window()
+    assert window["blocks"] == 10 and window["miss_fraction"] == 0.0
+    assert window["late_command_fraction"] == 0.0 and window["late_commands"] == 50
     assert s.window()["blocks"] == 0  # nothing new since

@@ -334,8 +334,9 @@ class FxlmsController:
         """update() for each sample of a block (ticks from first_tick, on at enable_at)."""
         fxlms_block(self.coefficients, self.harmonics, self.table_f, self.table_re,
                     self.table_im, self.weights, self.status,
-                    *(np.ascontiguousarray(x, dtype=np.float64) for x in (theta_g, speed_g,
-                                                                          error)),
+                    # Copies: a received block's columns are read-only views, another
+                    # numba specialisation to compile at the first block.
+                    *(np.array(x, dtype=np.float64) for x in (theta_g, speed_g, error)),
                     first_tick, enable_at)
 
     def harmonic_ripple(self, time: float) -> HarmonicRipple:

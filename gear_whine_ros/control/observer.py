@@ -27,6 +27,7 @@ import math
 import numpy as np
 
 from gear_whine_ros.control.fxlms import (
+    C_LIMIT,
     C_TEETH,
     S_ENABLED,
     S_FROZEN,
@@ -95,7 +96,8 @@ def observe_block(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.
         for i in range(n):
             applied[i] = w[i]
         applied[n] = output_gain(s)
-    return gain * y, e
+    limit = c[C_LIMIT]  # the motor clips the synthesised ripple (physics.motor)
+    return min(max(gain * y, -limit), limit), e
 
 
 class Observer:

@@ -132,9 +132,9 @@ def check_loop_rate(gains: PidGains, inertia: float, period: float) -> None:
 
 @kernel_jit
 def mean_speed(speeds: np.ndarray) -> float:
-    """The speed over a block [rad/s]: the mean of its period-mean speeds, summed in order
-    (one arithmetic for the offline runner and the node: the same samples give the same
-    bits). A non-finite sample makes it non-finite: the PID then holds its output."""
+    """The speed over a block [rad/s]: the mean of its period-mean speeds (one compiled
+    function for the offline runner and the node: the same samples give the same bits).
+    A non-finite sample makes it non-finite: the PID then holds its output."""
     total = 0.0
     for i in range(speeds.shape[0]):
         total += speeds[i]
@@ -198,4 +198,6 @@ class PidSpeedController:
     def update_block(self, speeds: np.ndarray) -> float:
         """New T_s [N m] from a block's drive speeds (period = the block's length)."""
         return pid_update(self.coefficients, self.state,
-                          mean_speed(np.ascontiguousarray(speeds, dtype=np.float64)))
+                          # A copy: a received block's column is a read-only view,
+                          # another numba specialisation to compile at the first block.
+                          mean_speed(np.array(speeds, dtype=np.float64)))

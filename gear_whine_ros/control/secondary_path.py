@@ -138,3 +138,30 @@ def load_secondary_path(path: str | Path) -> SecondaryPath:
         )
     except ValueError as exc:
         raise InputFileError(f"secondary path {path}: {exc}") from None
+
+
+# The header line naming the command path a table holds (the transport it is for;
+# identification writes it).
+COMMAND_PATH = {True: "harmonic", False: "held samples"}
+
+
+def command_path_of(path: str) -> bool | None:
+    """True (harmonic) or False (held samples) from a table's header; None: not stated."""
+    for line in read_text_file(Path(path), "secondary path").splitlines():
+        if line.startswith("# command path:"):
+            text = line.split(":", 1)[1].strip()
+            return next((b for b, name in COMMAND_PATH.items() if text.startswith(name)),
+                        None)
+    return None
+
+
+def command_path_mismatch(path: str, blocks: bool) -> str | None:
+    """What is wrong if the table holds the other transport's command path (its phase is
+    off by the hold), else None."""
+    recorded = command_path_of(path)
+    if recorded is None or recorded == blocks:
+        return None
+    kind = "harmonic" if recorded else "held-sample"
+    return (f"secondary path {path} holds the {kind} command path, the run uses transport "
+            f"{'blocks' if blocks else 'samples'}: its phase is off by the hold (identify "
+            "one for this transport: gear-whine identify --transport)")

@@ -27,7 +27,9 @@ SINKS = ("topic", "odrive", "cia402")
 class DriveOptions:
     """The torque sink of fxlms_node (parameters `drive.<name>`)."""
 
-    sink: str = _spec("topic", "-", "topic: /drive/torque_ripple (the emulated motor); "
+    sink: str = _spec("topic", "-", "topic: the emulated motor's command topic "
+                      "(/drive/ripple_coefficients with blocks, /drive/torque_ripple with "
+                      "samples); "
                       "odrive: ODrive CANSimple frames; cia402: CANopen CiA 402 cyclic "
                       "synchronous torque (RPDO1: target torque INT16 per mille)", "chosen",
                       choices=SINKS)
@@ -58,8 +60,10 @@ class DriveOptions:
                           "run time: ros2 param set /fxlms_node drive.enabled false",
                           "chosen")
     emulated_drive: bool = _spec(True, "-", "run the drive's far side in this process on the "
-                                 "virtual bus and publish the torque it applies as "
-                                 "/drive/torque_ripple (false: a real drive)", "chosen")
+                                 "virtual bus and publish the torque it applies "
+                                 "(/drive/ripple_samples per block with blocks, "
+                                 "/drive/torque_ripple with samples; false: a real drive)",
+                                 "chosen")
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

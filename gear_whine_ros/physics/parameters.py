@@ -143,7 +143,8 @@ class RigParameters:
                              "measured: the largest divisor of 1e-4 s with a TE error below "
                              "1e-4 of TE p-p (8.0e-5; 1e-5 s gives 5.2e-5)", low=1e-7,
                              high=1e-4)
-    sensor_rate: float = _spec(10000.0, "Hz", "sensor and control rate", "chosen: > 16x mesh order 3 (600 Hz)",
+    sensor_rate: float = _spec(10000.0, "Hz", "sensor and control rate",
+                               "chosen: > 16x mesh order 3 (600 Hz)",
                                low=100.0, high=100000.0)
     start: str = _spec("feedforward", "-",
                        "initial state: rest (standstill, no torque) or feedforward (static "

@@ -2,11 +2,10 @@
 
 A std_msgs/Float64MultiArray ends with its data sequence, so a block of n rows is a
 fixed prefix (the layout: labels, sizes, strides, data_offset, the sequence's length
-and alignment) followed by the n x columns doubles. The prefix of each row count is
-made once by rosbags' serializer (its padding bytes are zero, where rclpy leaves them
-uninitialised: every process makes the same bytes); encoding is prefix + the array's
-bytes, and a
-received message with the expected prefix is read with one numpy view. Any other
+and alignment) followed by the n x columns doubles. The prefix comes from rosbags'
+serializer (its padding bytes are zero, where rclpy leaves them uninitialised: every
+process makes the same bytes); encoding is prefix + the array's bytes, and a received
+message with the expected prefix is read with one numpy view. Any other
 serialization of the same layout (another publisher) is deserialised and its layout
 checked field by field; anything else is refused (None).
 """
@@ -23,6 +22,7 @@ from gear_whine_ros.bag.rig_bag import TYPESTORE
 from gear_whine_ros.topics import layout_label
 
 MAX_ROWS = 100_000  # a block message longer than this is not one of ours
+MAX_CACHED = 16  # prefixes kept, of as many row counts
 
 
 class BlockWire:
@@ -32,8 +32,16 @@ class BlockWire:
         self.kind = kind
         self.columns = tuple(columns)
         self.label = layout_label(self.columns)
+        # The prefix of n rows is that of one row with its three counts (rows, stride,
+        # the data's length) times n: found once by comparing one row's with two rows'.
+        one, two = self._serialized_prefix(1), self._serialized_prefix(2)
+        self._one = one
+        self._counts = [(i, int.from_bytes(one[i:i + 4], "little"))
+                        for i in range(0, len(one), 4) if one[i:i + 4] != two[i:i + 4]]
         self._prefixes: dict[int, bytes] = {}
-        self.prefix_size = len(self._prefix(1))
+        if len(one) != len(two) or len(self._counts) != 3 or self._prefix(2) != two:
+            raise AssertionError(f"{kind} block: unexpected CDR layout")
+        self.prefix_size = len(one)
 
     def message(self, rows: np.ndarray) -> Float64MultiArray:
         """The message object of rows (n, columns)."""
@@ -45,18 +53,26 @@ class BlockWire:
         msg.data = np.ascontiguousarray(rows, dtype=np.float64).ravel()
         return msg
 
+    def _serialized_prefix(self, n: int) -> bytes:
+        """rosbags' serialization of n zero rows, without the rows."""
+        t = TYPESTORE.types
+        c = len(self.columns)
+        dims = [t["std_msgs/msg/MultiArrayDimension"](self.kind, n, n * c),
+                t["std_msgs/msg/MultiArrayDimension"](self.label, c, c)]
+        msg = t["std_msgs/msg/Float64MultiArray"](t["std_msgs/msg/MultiArrayLayout"](
+            dims, 0), np.zeros(n * c))
+        data = bytes(TYPESTORE.serialize_cdr(msg, "std_msgs/msg/Float64MultiArray"))
+        return data[: len(data) - 8 * n * c]
+
     def _prefix(self, n: int) -> bytes:
         prefix = self._prefixes.get(n)
         if prefix is None:
-            t = TYPESTORE.types
-            c = len(self.columns)
-            dims = [t["std_msgs/msg/MultiArrayDimension"](self.kind, n, n * c),
-                    t["std_msgs/msg/MultiArrayDimension"](self.label, c, c)]
-            msg = t["std_msgs/msg/Float64MultiArray"](t["std_msgs/msg/MultiArrayLayout"](
-                dims, 0), np.zeros(n * c))
-            data = bytes(TYPESTORE.serialize_cdr(msg, "std_msgs/msg/Float64MultiArray"))
-            prefix = data[: len(data) - 8 * n * c]
-            self._prefixes[n] = prefix
+            patched = bytearray(self._one)
+            for offset, count in self._counts:
+                patched[offset:offset + 4] = (count * n).to_bytes(4, "little")
+            prefix = bytes(patched)
+            if len(self._prefixes) < MAX_CACHED:  # the few sizes a graph sends
+                self._prefixes[n] = prefix
         return prefix
 
     def encode(self, rows: np.ndarray) -> bytes:

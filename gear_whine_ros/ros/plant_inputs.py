@@ -16,6 +16,7 @@ from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
 from gear_whine_ros.ros.block_wire import BlockWire
@@ -64,8 +65,12 @@ class PlantInputs:
             return
         self.coefficients = BlockWire(ORDER_ROWS, COEFFICIENT_COLUMNS)
         self.samples = BlockWire(SAMPLE_ROWS, RIPPLE_SAMPLE_COLUMNS)
+        # Volatile here: the history is the recorder's; a restarted plant must not take
+        # the coefficients a previous run left with the FxLMS's writer.
+        latest = qos(RIPPLE_COEFFICIENTS)
+        latest.durability = DurabilityPolicy.VOLATILE
         node.create_subscription(Float64MultiArray, RIPPLE_COEFFICIENTS.name,
-                                 self._coefficients, qos(RIPPLE_COEFFICIENTS), raw=True)
+                                 self._coefficients, latest, raw=True)
         node.create_subscription(Float64MultiArray, RIPPLE_SAMPLES.name, self._held,
                                  qos(RIPPLE_SAMPLES), raw=True)
 

@@ -37,8 +37,9 @@ from gear_whine_ros.topics import (
 from gear_whine_ros.transport import RECORD_COLUMNS, SAMPLE_ROWS, SENSOR_COLUMNS
 
 REFRESH = 0.2  # [s] wall clock between re-counts of a per-sample topic's subscribers
-# [s] of simulated time per record message: at 10 kHz 100 ticks, every 10th block of 10;
-# well below the lock-step recorder window (500 ticks) and the topics' history.
+# [s] of simulated time per record message: at 10 kHz 100 ticks, every 5th block of 20;
+# at most half the lock-step recorder window (500 ticks by default), which the plant
+# waits on: rows it holds back are rows the recorder cannot confirm.
 RECORD_BATCH = 0.01
 TORQUES = (DRIVE_TORQUE.name, TORQUE_RIPPLE.name)
 
@@ -47,7 +48,8 @@ class PlantOutputs:
     """The plant's publishers; stamps in ns, times in s of simulation time."""
 
     def __init__(self, node: Node, period: float, block_size: int, clock_every: int,
-                 blocks: bool) -> None:
+                 blocks: bool, window: int) -> None:
+        """`block_size`: ticks per control block; `window`: the recorder window [ticks]."""
         self.period = period
         self.block_size = block_size
         self.clock_every = clock_every
@@ -65,7 +67,7 @@ class PlantOutputs:
         self.clock_pub = node.create_publisher(Clock, "/clock", 10)
         self.watched: list[str] = []
         self.counted_at = -float("inf")
-        self.record_ticks = max(block_size, round(RECORD_BATCH / period))
+        self.record_ticks = max(block_size, min(round(RECORD_BATCH / period), window // 2))
         self.records: list[np.ndarray] = []  # rows gathered for the recorder
         self.gathered = 0
 

@@ -75,8 +75,8 @@ def run_node(make: Callable[[], Node], name: str, args: Sequence[str] | None = N
     EventsExecutor's spin() ignored SIGINT and SIGTERM and kept a core busy when idle.
     A node with a ``run(spin, stopped)`` method runs its own loop (the plant's ticks).
     Leaving is bounded too: if destroying the node and shutting rclpy and DDS down
-    take longer than SHUTDOWN_LIMIT (seen once here: a replay's process hung in Fast
-    DDS after its work was done), the process exits anyway with its code, saying so.
+    take longer than SHUTDOWN_LIMIT (Fast DDS's teardown can hang after the work is
+    done), the process exits anyway with its code, saying so.
     """
     return run_nodes((make,), name, args)
 

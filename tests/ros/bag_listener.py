@@ -55,8 +55,8 @@ def main(out: str, quiet: float, topics: list[str]) -> int:
             last = time.monotonic()
     with open(out, "w") as f:
         json.dump(got, f)
-    # The result is written; no teardown: twice in CI a listener of /clock hung in Fast
-    # DDS's teardown after this point (the nodes' own exits are bounded by run_node).
+    # The result is written; no teardown: Fast DDS's teardown can hang after this point
+    # (the nodes' own exits are bounded by run_node).
     sys.stdout.flush()
     os._exit(0)
 

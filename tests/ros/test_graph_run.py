@@ -204,6 +204,10 @@ def test_killing_the_fxlms_in_realtime_fades_the_ripple_and_keeps_the_deadlines(
     block = run.setup.transport.block_size
     assert held_from + stale - 2 * block <= last + 1 <= held_from + stale + fade + 3 * block
     np.testing.assert_array_equal(ripple[last + 1:], 0.0)
+    # Faded, not cut: over the fade's second half (a mesh period, 5 ms, or more) the
+    # ripple is at most half of what the held coefficients gave before the fade.
+    held = np.max(np.abs(ripple[last - fade - 200 : last - fade]))
+    assert 0.0 < np.max(np.abs(ripple[last - fade // 2 : last + 1])) < 0.6 * held
     assert ticks - last > 5000  # and the plant went on without the FxLMS
     timing = run.summary["timing"]
     print(f"\nFxLMS killed at {held_from * period:.3f} s; the ripple zero from "

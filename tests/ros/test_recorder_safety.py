@@ -9,6 +9,7 @@ process, by its PID.
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -23,17 +24,25 @@ from std_msgs.msg import Float64MultiArray
 from gear_whine_ros.bag.bag_reader import read_bag
 from gear_whine_ros.bag.mcap_reader import read_mcap
 from gear_whine_ros.bag.repair import repair
+from gear_whine_ros.bag.rig_bag import read_rig_bag
 from gear_whine_ros.errors import InputFileError
 from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.runtime import qos
-from gear_whine_ros.topics import DRIVE_TORQUE, RECORD_BLOCK, TICK_TOPICS
-from gear_whine_ros.transport import RECORD_COLUMNS, SAMPLE_ROWS
+from gear_whine_ros.topics import (
+    DRIVE_TORQUE,
+    FXLMS_COEFFICIENTS,
+    FXLMS_WEIGHTS,
+    RECORD_BLOCK,
+    TICK_TOPICS,
+)
+from gear_whine_ros.transport import COEFFICIENT_COLUMNS, ORDER_ROWS, RECORD_COLUMNS, SAMPLE_ROWS
 from tests.ros.ros_domain import ros_domain
 
 REPO = Path(__file__).resolve().parents[2]
 DOMAINS = {"test_sigint_gives_a_complete_bag_with_every_message": 185,
            "test_sigkill_then_repair_recovers_every_closed_chunk": 186,
-           "test_a_full_disk_stops_the_recorder_cleanly_keeping_what_it_wrote": 187}
+           "test_a_full_disk_stops_the_recorder_cleanly_keeping_what_it_wrote": 187,
+           "test_weights_of_other_orders_or_malformed_are_not_recorded": 189}
 DOMAIN_UNWRITABLE = 188
 TIMEOUT = 30.0
 CHUNK_PERIOD = 0.2  # [s] the recorder's chunk_period here
@@ -69,7 +78,7 @@ def started():
 
 
 def _start_recorder(out: Path, limit_bytes: int | None = None,
-                    domain: int | None = None) -> subprocess.Popen:
+                    domain: int | None = None, *args: str) -> subprocess.Popen:
     """The recorder as a process; `limit_bytes`: its files may not grow beyond that."""
     # The child sets its own limit before it starts (no preexec_fn: rclpy has threads).
     start = ("import resource, runpy, sys; "
@@ -85,7 +94,7 @@ def _start_recorder(out: Path, limit_bytes: int | None = None,
            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     return subprocess.Popen(
         [sys.executable, "-c", start, "--ros-args",
-         "-p", f"output:={out}", "-p", f"chunk_period:={CHUNK_PERIOD}"],
+         "-p", f"output:={out}", "-p", f"chunk_period:={CHUNK_PERIOD}", *args],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -196,3 +205,48 @@ def test_an_unwritable_output_is_refused_at_start(started, tmp_path: Path) -> No
         _, err = rec.communicate(timeout=TIMEOUT)
         assert rec.returncode == 2
         assert len(err.strip().splitlines()) == 1 and "bag" in err, err
+
+
+def _coefficients(tick: int, orders: tuple[int, ...], weight: float) -> bytes:
+    """The FxLMS's report after tick `tick`: w_cos = w_sin = `weight` at each order."""
+    rows = np.zeros((len(orders), len(COEFFICIENT_COLUMNS)))
+    rows[:, :5] = (tick * PERIOD_NS * 1e-9, 1, 62, 20.0, 1.0)  # time, gear, z_g, limit, gain
+    rows[:, 5] = orders
+    rows[:, 6:8] = weight
+    return BlockWire(ORDER_ROWS, COEFFICIENT_COLUMNS).encode(rows)
+
+
+def test_weights_of_other_orders_or_malformed_are_not_recorded(context, started,
+                                                               tmp_path: Path) -> None:
+    node, blocks = context
+    report = node.create_publisher(Float64MultiArray, FXLMS_COEFFICIENTS.name,
+                                   qos(FXLMS_COEFFICIENTS))
+    out = tmp_path / "bag"
+    rec = _start_recorder(out, None, None, "-p", "transport:=samples")  # weights per 10 ticks
+    started.append(rec)
+    deadline = time.monotonic() + TIMEOUT
+    while blocks.get_subscription_count() == 0 or report.get_subscription_count() == 0:
+        assert time.monotonic() < deadline, "the recorder never subscribed"
+        time.sleep(0.01)
+    for first in range(1, 301, BLOCK):
+        last = first + BLOCK - 1
+        if first != 151:  # a record block lost on the way: counted, not hidden
+            blocks.publish(_block(first))
+        if last == 100:
+            report.publish(_coefficients(last, (1, 2), 1.0))  # other orders: other columns
+        elif last == 200:
+            report.publish(_coefficients(last, (1, 2, 3), math.nan))  # not finite
+        else:
+            report.publish(_coefficients(last, (1, 2, 3), last))
+        time.sleep(0.005)
+    rec.send_signal(signal.SIGINT)  # the process this test started, by its PID
+    said, err = rec.communicate(timeout=TIMEOUT)
+    assert rec.returncode == 0 and "Traceback" not in err, err
+    assert f"{FXLMS_COEFFICIENTS.name}: a malformed message not recorded" in err
+    assert "lost: 10 ticks" in said, said
+    weights = read_rig_bag(out)[FXLMS_WEIGHTS.name]
+    kept = [t for t in range(10, 301, 10) if t not in (100, 160, 200)]  # 160: no tick
+    assert weights["time_ns"].tolist() == [t * PERIOD_NS for t in kept]
+    assert weights["fields"] == ("w_cos_1", "w_sin_1", "w_cos_2", "w_sin_2", "w_cos_3",
+                                 "w_sin_3")
+    np.testing.assert_array_equal(weights["data"], np.repeat(kept, 6).reshape(-1, 6))
