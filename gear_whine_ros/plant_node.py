@@ -132,7 +132,10 @@ class PlantNode(Node):
         if not self.realtime:
             self.gate.offer(source, stamp, value)
         elif self.latest.offer(source, stamp, value):
-            sent = self.published_at[(stamp // self.block_ns) % LATENCY_RING]
+            # Which block the answer is to: the stamps are rounded to ns (15 kHz: 66 667 ns
+            # a tick), so divide by the exact block length and round.
+            block = round(stamp / (self.plant.period * self.block * 1e9))
+            sent = self.published_at[block % LATENCY_RING]
             self.stats.answer(time.perf_counter() - sent)
 
     def on_invalid(self, topic: str, why: str) -> None:
