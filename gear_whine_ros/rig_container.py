@@ -26,7 +26,7 @@ NAME = "rig_container"
 
 
 def makers(names: list[str]) -> list:
-    """The node factories of the named nodes, in order ."""
+    """The node factories of the named nodes, in order."""
     unknown = [n for n in names if n not in CLASSES]
     if not names or unknown or len(set(names)) != len(names):
         raise ParameterError(f"rig_container: name distinct nodes of {', '.join(CLASSES)} "
