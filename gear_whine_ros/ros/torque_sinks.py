@@ -14,8 +14,9 @@ tick, the drive holding each) and the torque the drive applies goes out on
 go out at send_rate, each carrying the coefficients' ripple at its own time
 (drive.drive_command), and what the drive applies from each frame on goes out as one
 /drive/ripple_samples message per block. Either way the plant closes the loop over CAN.
-CAN drive, real: a wall-clock timer sends a frame every 1/send_rate s through the
-guard, which fades the ripple out when no fresh command came within its watchdog.
+CAN drive, real: a timer on the steady clock (wall time, also with use_sim_time) sends
+a frame every 1/send_rate s through the guard, which fades the ripple out when no fresh
+command came within its watchdog.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from typing import Protocol
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
@@ -146,7 +148,10 @@ class CanDriveSink:
                                                    qos(TORQUE_RIPPLE))
             self.wire = TickWire()
         else:
-            self.timer = node.create_timer(1.0 / options.send_rate, self._service)
+            # A real drive runs on wall time: a steady clock, whatever use_sim_time says
+            # (on the node's clock a 10 kHz timer fires per /clock message, not per 100 us).
+            self.timer = node.create_timer(1.0 / options.send_rate, self._service,
+                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.logger = node.get_logger()
         self.fault_reported = False
         node.add_on_set_parameters_callback(self._on_parameters)

@@ -1,9 +1,11 @@
 """ODrive CANSimple on python-can's virtual bus: the frames, the sink, the emulated drive,
-checked by an independent listener on the same bus decoding with the DBC."""
+checked by an independent listener on the same bus, decoding with the DBC, and the frames
+themselves against the layouts of ODrive's CAN protocol documentation (not the DBC)."""
 
 from __future__ import annotations
 
 import math
+import struct
 import uuid
 
 import cantools
@@ -139,3 +141,41 @@ def test_a_drive_fault_in_its_heartbeat_fades_the_ripple_out(buses) -> None:
     assert sink.fault is not None and "axis error 0x40" in sink.fault
     assert out[199] == pytest.approx(0.3, abs=1e-6)
     assert out[-1] == 0.0  # faded out after the heartbeat that said so
+
+
+# ODrive's CAN protocol documentation (docs.odriverobotics.com, "CAN Protocol"): the CAN id
+# is node_id << 5 | cmd_id, every frame carries 8 bytes, little endian; written out here
+# so that a wrong DBC cannot pass by decoding its own mistakes.
+DOCUMENTED = {  # name: (cmd_id, struct layout of the signals, then padding to 8 bytes)
+    "Set_Axis_State": (0x07, "<I4x"),  # Axis_Requested_State uint32
+    "Set_Controller_Mode": (0x0B, "<II"),  # Control_Mode uint32, Input_Mode uint32
+    "Set_Input_Torque": (0x0E, "<f4x"),  # Input_Torque float32 [N m]
+}
+
+
+def test_the_sinks_frames_have_the_documented_ids_lengths_and_layouts(buses) -> None:
+    sink_bus, _, listener = buses
+    now = [0.0]
+    sink = OdriveSink(sink_bus, OdriveFrames(NODE, load_dbc()),
+                      RippleGuard(GuardConfig(fade_time=1e-3)), clock=lambda: now[0])
+    for k in range(5):  # past the fade in
+        now[0] = k * FRAME
+        sink.send(k, 0.25)
+        sink.service()
+    sink.close()
+    got = {}
+    while (msg := listener.recv(timeout=0.0)) is not None:
+        got.setdefault(msg.arbitration_id, []).append((msg.dlc, bytes(msg.data)))
+    for name, (cmd, layout) in DOCUMENTED.items():
+        frames = got.pop(NODE << 5 | cmd)
+        assert all(dlc == 8 and len(data) == 8 for dlc, data in frames), name
+        decoded = [struct.unpack(layout, data) for _, data in frames]
+        if name == "Set_Axis_State":
+            assert [d[0] for d in decoded] == [AXIS_CLOSED_LOOP, AXIS_IDLE]
+        elif name == "Set_Controller_Mode":
+            assert decoded == [(1, 1)]  # TORQUE_CONTROL, PASSTHROUGH
+        else:
+            assert max(d[0] for d in decoded) == pytest.approx(0.25)
+            assert decoded[-1] == (0.0,)  # closes at zero torque
+            assert all(data[4:] == bytes(4) for _, data in frames)
+    assert not got, f"frames of no documented layout: {sorted(got)}"

@@ -12,8 +12,11 @@ import uuid
 import cantools
 import numpy as np
 import pytest
+from builtin_interfaces.msg import Time
+from rclpy import create_node as rclpy_node
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
 
 from gear_whine_ros.drive.odrive import AXIS_IDLE, DBC, open_bus
 from gear_whine_ros.errors import ParameterError
@@ -24,6 +27,7 @@ from tests.ros.sensor_blocks import sensor_block
 DOMAIN_ID = 174
 SPEED = 2 * math.pi * 200 / 70
 WATCHDOG, FADE, RATE = 0.02, 0.02, 1000.0
+SECONDS = 2.0  # [s] of wall time the frames are counted over
 
 
 @pytest.fixture(scope="module")
@@ -107,6 +111,45 @@ def test_frames_are_limited_fade_on_stale_input_and_disable_and_end_at_zero(
     assert np.max(np.abs(np.diff(torque[:, 1]))) <= 0.5 * 2  # never beyond the limit's span
     assert frames[-2][1:] == ("Set_Input_Torque", 0.0)  # the shutdown: zero, then IDLE
     assert frames[-1][1:] == ("Set_Axis_State", AXIS_IDLE)
+
+
+def test_a_real_drive_gets_its_frames_at_send_rate_of_wall_time_under_sim_time(
+        context) -> None:
+    """use_sim_time with /clock running at a fifth of real time: the frames still come at
+    send_rate of wall time (a real drive's watchdog counts wall time)."""
+    channel = f"clock-{uuid.uuid4()}"
+    listener = open_bus("virtual", channel)
+    node = FxlmsNode(parameter_overrides=[
+        Parameter("use_sim_time", value=True), Parameter("drive.sink", value="odrive"),
+        Parameter("drive.emulated_drive", value=False), Parameter("drive.channel", value=channel),
+        Parameter("drive.send_rate", value=RATE)])
+    clock_node = rclpy_node("sim_clock")
+    clock = clock_node.create_publisher(Clock, "/clock", 10)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    try:
+        sim_ns, next_clock = 0, time.monotonic()
+        start = time.monotonic()
+        while time.monotonic() - start < 0.5:  # settle: discovery, the mode frames
+            ex.spin_once(timeout_sec=0.0005)
+        _torques(listener)
+        counted_from = time.monotonic()
+        while (now := time.monotonic()) - counted_from < SECONDS:
+            if now >= next_clock:  # 1 ms of simulated time every 5 ms of wall time
+                sim_ns += 1_000_000
+                clock.publish(Clock(clock=Time(sec=sim_ns // 10**9, nanosec=sim_ns % 10**9)))
+                next_clock += 0.005
+            ex.spin_once(timeout_sec=0.0005)
+        frames = [t for t, name, _ in _torques(listener) if name == "Set_Input_Torque"]
+    finally:
+        ex.remove_node(node)
+        node.destroy_node()
+        clock_node.destroy_node()
+        listener.shutdown()
+    rate = len(frames) / SECONDS
+    print(f"\nreal drive under sim time at 0.2x: {rate:.0f} frames/s of wall time "
+          f"(send_rate {RATE:g})")
+    assert rate == pytest.approx(RATE, rel=0.05)
 
 
 def test_bad_drive_configuration_is_a_clear_error_at_start(context, tmp_path) -> None:
