@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from gear_whine_ros.drive.bus_load import load_table
+from gear_whine_ros.drive.drive_options import DriveOptions
 from gear_whine_ros.physics.parameters import parameter_table
 from gear_whine_ros.topics import (
     mesh_fields_markdown_table,
@@ -31,6 +33,11 @@ def test_transport_tables_are_current() -> None:
 
 def test_mesh_field_table_is_current() -> None:
     assert _block("mesh-fields") == mesh_fields_markdown_table()
+
+
+def test_bus_load_table_is_current() -> None:
+    rate = DriveOptions().send_rate
+    assert _block("bus-load") == load_table({"odrive": rate, "cia402": rate})
 
 
 def test_parameter_table_is_current() -> None:

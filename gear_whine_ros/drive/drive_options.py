@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from gear_whine_ros.drive.bus_load import MAX_LOAD, bus_load, drive_traffic
 from gear_whine_ros.drive.ripple_guard import GuardConfig
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics.parameters import _check, _spec
@@ -43,10 +44,18 @@ class DriveOptions:
     rated_torque: float = _spec(100.0, "N m", "cia402: the motor's rated torque 0x6076, "
                                 "the unit of the per-mille target torque", "drive data sheet",
                                 low=0.0, low_open=True, high=1e5)
-    send_rate: float = _spec(10000.0, "Hz", "torque frames per second; the drive holds each "
+    send_rate: float = _spec(2000.0, "Hz", "torque frames per second; the drive holds each "
                              "one (at least twice the highest controlled order: 1.2 kHz for "
-                             "order 3 at 200 Hz, more for a clean hold, see bench/can_drive.py)",
-                             "chosen", low=0.0, low_open=True, high=20000.0)
+                             "order 3 at 200 Hz; with blocks the frames come from the "
+                             "coefficients, see bench/can_drive.py for samples); the bus load "
+                             "must stay within drive/bus_load.py's share of drive.bitrate",
+                             "chosen: within half of a 1 Mbit/s bus for both sinks, with "
+                             "the frames the drive sends back", low=0.0, low_open=True,
+                             high=20000.0)
+    bitrate: float = _spec(1.0e6, "bit/s", "the CAN bus's bitrate (set on the interface, "
+                           "e.g. ip link set can0 type can bitrate 1000000): the bus-load "
+                           "budget's capacity", "ISO 11898-1: classical CAN, at most 1 Mbit/s",
+                           low=1.0e4, high=1.0e6)
     limit: float = _spec(20.0, "N m", "|torque ripple| sent, at most", "chosen", low=0.0,
                          low_open=True, high=1e4)
     slew_rate: float = _spec(5.0e4, "N m/s", "change of the ripple sent, at most", "chosen",
@@ -74,6 +83,16 @@ class DriveOptions:
                                  f"not {self.interface!r}")
         if self.dbc and not Path(self.dbc).is_file():
             raise ParameterError(f"parameter 'drive.dbc': file not found: {self.dbc}")
+        if self.sink != "topic":
+            traffic = drive_traffic(self.sink, self.send_rate)
+            load = bus_load(traffic, self.bitrate)
+            if load > MAX_LOAD:
+                frames = ", ".join(f"{t.name} {t.rate:g} Hz" for t in traffic)
+                raise ParameterError(
+                    f"parameter 'drive.send_rate' = {self.send_rate:g} Hz loads the "
+                    f"{self.bitrate / 1e3:g} kbit/s bus (drive.bitrate) to {100 * load:.1f} % "
+                    f"({frames}), above {100 * MAX_LOAD:.0f} %: lower the rate or raise the "
+                    "bitrate")
 
     def guard(self) -> GuardConfig:
         return GuardConfig(self.limit, self.slew_rate, self.watchdog, self.fade_time)

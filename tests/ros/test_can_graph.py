@@ -18,17 +18,17 @@ DOMAIN_ID, DOMAIN_CIA402 = 176, 192
 def test_lockstep_b_over_the_odrive_sink_attenuates_at_least_15_db(tmp_path: Path) -> None:
     params = tmp_path / "can.yaml"
     params.write_text("fxlms_node:\n  ros__parameters:\n    drive:\n      sink: odrive\n"
-                      "      send_rate: 5000.0\n")  # a frame every 2nd tick, held by the drive
+                      "      send_rate: 2000.0\n")  # a frame every 5th tick, held by the drive
     run = run_rig("B", 1.0, tmp_path / "run", params=params, domain_id=DOMAIN_ID, echo=False)
     assert all(code == 0 for code in run.exit_codes.values()), run.exit_codes
     f = findings(run)
     assert not f.missing
     db = f.attenuation_db["y_g_ddot"]
-    print(f"\ny_g'' over CAN (ODrive, 5 kHz frames), orders 1-3: {np.round(db, 1)} dB")
+    print(f"\ny_g'' over CAN (ODrive, 2 kHz frames), orders 1-3: {np.round(db, 1)} dB")
     assert np.all(db < -15.0), db
     applied = read_rig_bag(run.bag)[TORQUE_RIPPLE.name]["wrench.torque.z"]
     changes = np.count_nonzero(np.diff(applied[6000:]))  # once the ripple is running
-    assert 0.9 * 2000 <= changes <= 2000  # of 4000 ticks: a new frame every 2nd one, held
+    assert 0.9 * 800 <= changes <= 800  # of 4000 ticks: a new frame every 5th one, held
     assert np.all(applied.astype(np.float32) == applied)  # float32 frames, as on the bus
 
 

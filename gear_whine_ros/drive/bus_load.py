@@ -1,0 +1,80 @@
+"""The CAN bus load of a drive configuration: every frame it sends and expects (no ROS).
+
+A classical CAN data frame with an 11-bit identifier and n data bytes takes, at worst,
+47 + 8 n bits (start of frame to the 3-bit interframe space) plus the stuff bits, at
+most floor((34 + 8 n - 1) / 4): 135 bits for 8 bytes, 111 without stuffing
+(ISO 11898-1 frame format; the worst-case stuffing bound of Davis, Burns, Bril and
+Lukkien, "Controller Area Network (CAN) schedulability analysis: Refuted, revisited
+and revised", Real-Time Systems 35, 2007). A configuration is refused above
+MAX_LOAD of the bitrate: beyond about half, lower-priority frames wait several frames
+for the bus and a periodic torque frame loses its timing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+MAX_LOAD = 0.5  # share of the bitrate a configuration may use
+BITRATES = (125_000, 250_000, 500_000, 1_000_000)  # [bit/s] the usual classical-CAN rates
+ODRIVE_HEARTBEAT_RATE = 10.0  # [Hz] ODrive's default heartbeat (axis.config.can.heartbeat_ms 100)
+
+
+def frame_bits(dlc: int) -> int:
+    """Worst-case bits on the bus of a standard-id data frame of `dlc` bytes."""
+    if not 0 <= dlc <= 8:
+        raise ValueError(f"a classical CAN frame carries 0-8 bytes, not {dlc}")
+    return 47 + 8 * dlc + (34 + 8 * dlc - 1) // 4
+
+
+@dataclass(frozen=True)
+class Traffic:
+    """A periodic frame on the bus: its name, rate [Hz] and data length [bytes]."""
+
+    name: str
+    rate: float
+    dlc: int
+
+    @property
+    def bits_per_second(self) -> float:
+        return self.rate * frame_bits(self.dlc)
+
+
+def drive_traffic(sink: str, send_rate: float) -> tuple[Traffic, ...]:
+    """The periodic frames of a drive sink: what it sends and what it expects back."""
+    if sink == "odrive":
+        return (Traffic("Set_Input_Torque", send_rate, 8),
+                Traffic("Heartbeat (from the drive)", ODRIVE_HEARTBEAT_RATE, 8))
+    if sink == "cia402":
+        # RPDO1: controlword, target torque, mode (5 bytes); the drive answers each with
+        # TPDO1: statusword, actual torque, mode display (5 bytes).
+        return (Traffic("RPDO1", send_rate, 5), Traffic("TPDO1 (from the drive)", send_rate, 5))
+    raise ValueError(f"no CAN traffic for sink {sink!r}")
+
+
+def bus_load(traffic: tuple[Traffic, ...], bitrate: float) -> float:
+    """The share of the bitrate the frames use at worst."""
+    return sum(t.bits_per_second for t in traffic) / bitrate
+
+
+def max_send_rate(sink: str, bitrate: float) -> float:
+    """[Hz] the highest send rate within MAX_LOAD (the load is linear in the rate)."""
+    fixed = bus_load(drive_traffic(sink, 0.0), bitrate)
+    per_hz = bus_load(drive_traffic(sink, 1.0), bitrate) - fixed
+    return max(0.0, (MAX_LOAD - fixed) / per_hz)
+
+
+def load_table(send_rates: dict[str, float]) -> str:
+    """Markdown: each sink's load at its send rate on each usual bitrate, and the highest
+    send rate allowed there."""
+    head = " | ".join(f"{b // 1000} kbit/s" for b in BITRATES)
+    lines = [f"| sink: frames | {head} |", "|---" * (len(BITRATES) + 1) + "|"]
+    for sink, rate in send_rates.items():
+        traffic = drive_traffic(sink, rate)
+        frames = ", ".join(f"{t.name} {t.rate:g} Hz" for t in traffic)
+        cells = []
+        for bitrate in BITRATES:
+            load = bus_load(traffic, bitrate)
+            cells.append(f"{100 * load:.0f} %{' refused' if load > MAX_LOAD else ''} "
+                         f"(at most {max_send_rate(sink, bitrate):.0f} Hz)")
+        lines.append(f"| {sink}: {frames} | {' | '.join(cells)} |")
+    return "\n".join(lines) + "\n"
