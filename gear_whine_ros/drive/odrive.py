@@ -2,9 +2,11 @@
 an emulated ODrive for tests and demos (no ROS).
 
 Frames are described by `config/can/odrive_cansimple.dbc` (cantools), for node id 0;
-a node's CAN id is node_id << 5 | cmd_id. The sink puts the axis in torque control
-and CLOSED_LOOP_CONTROL at start, sends `Set_Input_Torque` (float32 N m) for every
-command through a RippleGuard, and at close sends zero torque, then IDLE. The
+a node's CAN id is node_id << 5 | cmd_id. The sink puts the axis in torque control,
+clears its errors and requests CLOSED_LOOP_CONTROL at start, sends `Set_Input_Torque`
+(float32 N m) for every command through a RippleGuard, watches the heartbeats (an
+error, leaving closed loop, none for HEARTBEAT_TIMEOUT, a failing bus: a latched
+fault, the ripple faded), and at close sends zero torque, then IDLE. The
 emulated drive is what the far side of the bus does with those frames, including the
 ODrive's own watchdog (no torque frame within its timeout: zero torque, as the
 firmware's axis watchdog would).
@@ -30,6 +32,9 @@ DBC = config_dir() / "can" / "odrive_cansimple.dbc"  # in the checkout, or share
 NODE_IDS = range(0, 64)  # 6 bits of the CAN id
 AXIS_IDLE, AXIS_CLOSED_LOOP = 1, 8
 TORQUE_CONTROL, PASSTHROUGH = 1, 1
+# [s] without a heartbeat the drive is lost: five of ODrive's default 100 ms periods
+# (axis.config.can.heartbeat_ms), so one late or lost frame is no fault.
+HEARTBEAT_TIMEOUT = 0.5
 
 
 def load_dbc(path: str | Path = DBC) -> cantools.database.can.Database:
@@ -41,7 +46,8 @@ def load_dbc(path: str | Path = DBC) -> cantools.database.can.Database:
         raise InputFileError(f"DBC file not found: {path}") from None
     except Exception as exc:  # cantools' parse errors: the file is not a usable DBC
         raise InputFileError(f"DBC file {path}: {' '.join(str(exc).split())}") from None
-    for name in ("Set_Input_Torque", "Set_Axis_State", "Set_Controller_Mode", "Heartbeat"):
+    for name in ("Set_Input_Torque", "Set_Axis_State", "Set_Controller_Mode", "Heartbeat",
+                 "Clear_Errors"):
         try:
             db.get_message_by_name(name)
         except KeyError:
@@ -125,6 +131,8 @@ class EmulatedOdrive:
                 self.axis_state = int(signals["Axis_Requested_State"])
             elif name == "Set_Controller_Mode":
                 self.control_mode = int(signals["Control_Mode"])
+            elif name == "Clear_Errors":
+                self.axis_error = 0
             elif name == "Set_Input_Torque" and math.isfinite(signals["Input_Torque"]):
                 self.setpoint, self.setpoint_at = float(signals["Input_Torque"]), now
 
@@ -158,9 +166,13 @@ class OdriveSink:
         self.closed = False
         self.fault: str | None = None  # what the drive's heartbeat reported, once wrong
         self.closed_loop_seen = False
+        self.heartbeat_at = clock()  # [s] the latest heartbeat (from the start until one)
+        # Errors cleared before closed loop: a drive that stopped on an error (or was
+        # power-cycled with one latched) refuses CLOSED_LOOP_CONTROL until then.
         bus.send(frames.frame("Set_Controller_Mode", Control_Mode=TORQUE_CONTROL,
                               Input_Mode=PASSTHROUGH))
         bus.send(frames.frame("Set_Input_Torque", Input_Torque=0.0))
+        bus.send(frames.frame("Clear_Errors", Identify=0))
         bus.send(frames.frame("Set_Axis_State", Axis_Requested_State=AXIS_CLOSED_LOOP))
 
     def send(self, stamp_ns: int, torque: float) -> None:
@@ -172,29 +184,40 @@ class OdriveSink:
         self.command.harmonic(ripple, angle, speed, now)
         self.guard.feed(now)
 
-    def watch_heartbeat(self) -> None:
-        """Read the drive's heartbeats: an axis error, or the axis leaving closed loop once
-        in it, is a fault; the ripple then fades out (the guard is disabled) and `fault`
-        says why (the node reports it)."""
+    def watch_heartbeat(self, now: float) -> None:
+        """Read the drive's heartbeats: an axis error, the axis leaving closed loop once
+        in it, or no heartbeat for HEARTBEAT_TIMEOUT is a fault; the ripple then fades
+        out (the guard is disabled) and `fault` says why (the node reports it)."""
         while (msg := self.bus.recv(timeout=0.0)) is not None:
             got = self.frames.decode(msg)
             if got is None or got[0] != "Heartbeat" or self.fault is not None:
                 continue
+            self.heartbeat_at = now
             error, state = int(got[1]["Axis_Error"]), int(got[1]["Axis_State"])
             self.closed_loop_seen |= state == AXIS_CLOSED_LOOP  # it may take a while to get there
             if error or (self.closed_loop_seen and state != AXIS_CLOSED_LOOP):
-                self.fault = f"ODrive node {self.frames.node_id}: axis error 0x{error:x}, " \
-                             f"axis state {state}"
-                self.guard.set_enabled(False)
+                self._fault(f"axis error 0x{error:x}, axis state {state}")
+        if self.fault is None and now - self.heartbeat_at > HEARTBEAT_TIMEOUT:
+            self._fault(f"no heartbeat for {now - self.heartbeat_at:.2f} s "
+                        f"(> {HEARTBEAT_TIMEOUT:g} s)")
+
+    def _fault(self, why: str) -> None:
+        self.fault = f"ODrive node {self.frames.node_id}: {why}"
+        self.guard.set_enabled(False)
 
     def service(self, now: float | None = None) -> float:
         """Send the frame of `now` [s]; returns the torque it carries [N m]."""
         if self.closed:
             return 0.0
-        self.watch_heartbeat()
         now = self.clock() if now is None else now
-        value = self.guard.command(now, self.command.at(now))
-        self.bus.send(self.frames.frame("Set_Input_Torque", Input_Torque=value))
+        try:
+            self.watch_heartbeat(now)
+            value = self.guard.command(now, self.command.at(now))
+            self.bus.send(self.frames.frame("Set_Input_Torque", Input_Torque=value))
+        except can.CanError as exc:  # bus off, buffer full: the drive's watchdog zeroes it
+            if self.fault is None:
+                self._fault(f"CAN bus failed: {' '.join(str(exc).split())}")
+            return 0.0
         self.sent += 1
         return value
 

@@ -150,6 +150,7 @@ DOCUMENTED = {  # name: (cmd_id, struct layout of the signals, then padding to 8
     "Set_Axis_State": (0x07, "<I4x"),  # Axis_Requested_State uint32
     "Set_Controller_Mode": (0x0B, "<II"),  # Control_Mode uint32, Input_Mode uint32
     "Set_Input_Torque": (0x0E, "<f4x"),  # Input_Torque float32 [N m]
+    "Clear_Errors": (0x18, "<B7x"),  # Identify uint8 (0: no LED blink)
 }
 
 
@@ -172,6 +173,8 @@ def test_the_sinks_frames_have_the_documented_ids_lengths_and_layouts(buses) -> 
         decoded = [struct.unpack(layout, data) for _, data in frames]
         if name == "Set_Axis_State":
             assert [d[0] for d in decoded] == [AXIS_CLOSED_LOOP, AXIS_IDLE]
+        elif name == "Clear_Errors":
+            assert decoded == [(0,)]
         elif name == "Set_Controller_Mode":
             assert decoded == [(1, 1)]  # TORQUE_CONTROL, PASSTHROUGH
         else:
@@ -179,3 +182,51 @@ def test_the_sinks_frames_have_the_documented_ids_lengths_and_layouts(buses) -> 
             assert decoded[-1] == (0.0,)  # closes at zero torque
             assert all(data[4:] == bytes(4) for _, data in frames)
     assert not got, f"frames of no documented layout: {sorted(got)}"
+
+
+def test_errors_are_cleared_before_closed_loop(buses) -> None:
+    sink_bus, drive_bus, listener = buses
+    frames = OdriveFrames(NODE, load_dbc())
+    drive = EmulatedOdrive(drive_bus, frames)
+    drive.axis_error = 0x800  # latched from before
+    OdriveSink(sink_bus, frames, RippleGuard(GuardConfig()), clock=lambda: 0.0)
+    drive.poll(0.0)
+    assert drive.axis_error == 0 and drive.axis_state == AXIS_CLOSED_LOOP
+    order = [frame_id & 0x1F for frame_id, _ in _listen(listener)]
+    assert order.index(0x18) < order.index(0x07)  # Clear_Errors, then Set_Axis_State
+
+
+def _faded_after(sink, drive, now: list[float], stop_drive_at: float) -> list[float]:
+    """Frames at 1 kHz for 1 s, a 0.2 N m command each; the drive polled (its
+    heartbeats) until `stop_drive_at`; the torque each frame carried."""
+    sent = []
+    for k in range(1000):
+        now[0] = k * FRAME
+        sink.send(k, 0.2)
+        sent.append(sink.service())
+        if now[0] < stop_drive_at:
+            drive.poll(now[0])
+    return sent
+
+
+def test_a_lost_heartbeat_is_a_fault_and_the_ripple_fades(buses) -> None:
+    sink_bus, drive_bus, _ = buses
+    frames = OdriveFrames(NODE, load_dbc())
+    now = [0.0]
+    sink = OdriveSink(sink_bus, frames, RippleGuard(GuardConfig(fade_time=0.02)),
+                      clock=lambda: now[0])
+    sent = _faded_after(sink, EmulatedOdrive(drive_bus, frames), now, stop_drive_at=0.3)
+    assert sink.fault is not None and "no heartbeat" in sink.fault
+    # The last heartbeat came at 0.2 s (every 0.1 s): lost after 0.7 s, faded in 20 ms.
+    assert max(sent[100:690]) == pytest.approx(0.2, rel=1e-6)
+    assert sent[-200:] == [0.0] * 200
+
+
+def test_a_bus_that_fails_is_a_fault_not_a_traceback(buses) -> None:
+    sink_bus = buses[0]
+    frames = OdriveFrames(NODE, load_dbc())
+    sink = OdriveSink(sink_bus, frames, RippleGuard(GuardConfig()), clock=lambda: 0.0)
+    sink_bus.shutdown()  # the interface went away (bus off, unplugged)
+    assert sink.service() == 0.0
+    assert sink.fault is not None and "CAN bus failed" in sink.fault
+    sink.close()  # still ends without a traceback

@@ -18,7 +18,14 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
-from gear_whine_ros.drive.odrive import AXIS_IDLE, DBC, open_bus
+from gear_whine_ros.drive.odrive import (
+    AXIS_CLOSED_LOOP,
+    AXIS_IDLE,
+    DBC,
+    OdriveFrames,
+    load_dbc,
+    open_bus,
+)
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.fxlms_node import FxlmsNode
 from tests.ros.ros_domain import ros_domain
@@ -70,15 +77,22 @@ def test_frames_are_limited_fade_on_stale_input_and_disable_and_end_at_zero(
     ex.add_node(node)
     marks = {}
     try:
+        heartbeat = OdriveFrames(1, load_dbc()).frame(  # the drive's, every 50 ms
+            "Heartbeat", Axis_Error=0, Axis_State=AXIS_CLOSED_LOOP, Procedure_Result=0,
+            Trajectory_Done_Flag=0)
+
         def run(seconds: float, feeding: bool) -> None:
             end = time.monotonic() + seconds
             while time.monotonic() < end:
+                if time.monotonic() - run.beat >= 0.05:
+                    listener.send(heartbeat)
+                    run.beat = time.monotonic()
                 if feeding:  # a tick per step, in blocks: the same simulated time
                     run.k += 1
                     if run.k % size == 0:
                         _block(node, run.k - size, size)
                 ex.spin_once(timeout_sec=0.0005)
-        run.k = 0
+        run.k, run.beat = 0, 0.0
         run(0.4, feeding=True)
         marks["stale"] = time.time()  # the bus stamps frames with time.time()
         run(0.2, feeding=False)  # inputs stop: the watchdog fades the ripple out
