@@ -8,7 +8,9 @@ compose:=true the plant and its controllers in one (rig_container).
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -42,10 +44,16 @@ def _graph(context):
         names = {spec.name: overrides.get(spec.name, {}) for spec in proc.members}
         merged = {k: v for values in names.values() for k, v in values.items()} | shared
         single = len(proc.members) == 1
-        launched.append(Node(package="gear_whine_ros", executable=proc.name,
-                             name=proc.name if single else None,
-                             arguments=list(proc.arguments), output="screen",
-                             parameters=[*files, merged]))
+        node = Node(package="gear_whine_ros", executable=proc.name,
+                    name=proc.name if single else None, arguments=list(proc.arguments),
+                    output="screen", parameters=[*files, merged])
+        launched.append(node)
+        if PLANT in proc.members:
+            # The run ends with the plant (its duration, or an error): launch then stops
+            # the rest with SIGINT, the recorder finalising its bag, as gear-whine rig does.
+            launched.append(RegisterEventHandler(OnProcessExit(
+                target_action=node, on_exit=[EmitEvent(event=Shutdown(
+                    reason="plant_node ended"))])))
     return launched
 
 

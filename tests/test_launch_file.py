@@ -20,3 +20,13 @@ def test_launch_file_takes_nodes_and_parameter_files_from_graph() -> None:
     # No node names spelled out in the launch file: they come from graph.processes().
     literals = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)}
     assert not literals & {"pid_node", "fxlms_node", "recorder_node"}
+
+
+def test_the_launch_ends_when_the_plant_exits() -> None:
+    tree = ast.parse(LAUNCH.read_text(), str(LAUNCH))
+    calls = {n.func.id for n in ast.walk(tree)
+             if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)}
+    assert {"RegisterEventHandler", "OnProcessExit", "EmitEvent", "Shutdown"} <= calls
+    handler = next(n for n in ast.walk(tree) if isinstance(n, ast.Call)
+                   and isinstance(n.func, ast.Name) and n.func.id == "OnProcessExit")
+    assert {k.arg for k in handler.keywords} == {"target_action", "on_exit"}
