@@ -2,28 +2,44 @@
 
 The one source of truth for `gear-whine rig` (separate processes) and for
 `launch/rig.launch.py` (ros2 launch): both take the node list and the parameter files
-from here. ROS-free: names, modules and paths only.
+from here. ROS-free: names, modules and paths only; the parameter classes (which bring
+numba) are imported only to check parameters, so loading the launch file compiles
+nothing.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gear_whine_ros.config import ROS_PARAMETERS, load_parameter_file
-from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
-from gear_whine_ros.control.pid import PidGains, check_loop_rate
-from gear_whine_ros.drive.drive_options import DriveOptions
 from gear_whine_ros.errors import ParameterError
-from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.plant_options import PlantOptions
 from gear_whine_ros.resources import config_dir
-from gear_whine_ros.transport import Transport
 
-CONTROLLER_SETUPS = ("none", *CONTROLLERS)  # none, A, B, C
+if TYPE_CHECKING:
+    from gear_whine_ros.control.fxlms import FxlmsConfig
+    from gear_whine_ros.control.pid import PidGains
+    from gear_whine_ros.physics.parameters import RigParameters
+    from gear_whine_ros.plant_options import PlantOptions
+    from gear_whine_ros.transport import Transport
+
+# none and control.fxlms.CONTROLLERS' keys (literal here: see the module docstring).
+CONTROLLER_SETUPS = ("none", "A", "B", "C")
+
+RIG, TRANSPORT = "physics.parameters:RigParameters", "transport:Transport"
+
+
+@cache
+def _fields(source: str) -> frozenset[str]:
+    """The field names of a parameter class named "module:Class" (in gear_whine_ros)."""
+    module, name = source.split(":")
+    cls = getattr(importlib.import_module(f"gear_whine_ros.{module}"), name)
+    return frozenset(f.name for f in dataclasses.fields(cls))
 
 
 @dataclass(frozen=True)
@@ -32,25 +48,32 @@ class NodeSpec:
 
     name: str
     module: str
-    # The parameters it declares beyond use_sim_time (to check parameter files).
-    parameters: frozenset[str]
+    own: frozenset[str] = frozenset()  # parameters of its own, beyond the classes'
+    classes: tuple[str, ...] = ()  # parameter classes it declares, "module:Class"
+    prefixed: tuple[tuple[str, str], ...] = field(default=())  # (prefix, class)
 
-
-def _names(*classes: type) -> frozenset[str]:
-    return frozenset(f.name for cls in classes for f in dataclasses.fields(cls))
+    @property
+    def parameters(self) -> frozenset[str]:
+        """The parameters it declares beyond use_sim_time (to check parameter files)."""
+        names = set(self.own)
+        for source in self.classes:
+            names |= _fields(source)
+        for prefix, source in self.prefixed:
+            names |= {prefix + n for n in _fields(source)}
+        return frozenset(names)
 
 
 FXLMS_NODE_OPTIONS = frozenset({"secondary_path", "control_start", "weights_every", "observer"})
 RECORDER = NodeSpec("recorder_node", "gear_whine_ros.recorder_node",
-                    frozenset({"output", "chunk_period", "sensor_rate", "fxlms"})
-                    | _names(Transport))
+                    frozenset({"output", "chunk_period", "sensor_rate", "fxlms"}),
+                    (TRANSPORT,))
 PID = NodeSpec("pid_node", "gear_whine_ros.pid_node",
-               _names(RigParameters, PidGains, Transport))
-FXLMS = NodeSpec("fxlms_node", "gear_whine_ros.fxlms_node",
-                 _names(RigParameters, FxlmsConfig, Transport) | FXLMS_NODE_OPTIONS
-                 | {f"drive.{name}" for name in _names(DriveOptions)})
+               classes=(RIG, "control.pid:PidGains", TRANSPORT))
+FXLMS = NodeSpec("fxlms_node", "gear_whine_ros.fxlms_node", FXLMS_NODE_OPTIONS,
+                 (RIG, "control.fxlms:FxlmsConfig", TRANSPORT),
+                 (("drive.", "drive.drive_options:DriveOptions"),))
 PLANT = NodeSpec("plant_node", "gear_whine_ros.plant_node",
-                 _names(RigParameters, PlantOptions, Transport))
+                 classes=(RIG, "plant_options:PlantOptions", TRANSPORT))
 # The optional live view; its parameters are foxglove_bridge.FoxgloveOptions' fields,
 # spelled out so that reading the graph does not load the Foxglove SDK.
 FOXGLOVE = NodeSpec("foxglove_node", "gear_whine_ros.foxglove_node",
@@ -147,6 +170,12 @@ class GraphSetup:
 
 def validate(controller: str, params: dict[str, dict[str, Any]]) -> GraphSetup:
     """Build every node's parameter objects, so a bad value fails before any node starts."""
+    from gear_whine_ros.control.fxlms import FxlmsConfig
+    from gear_whine_ros.control.pid import PidGains, check_loop_rate
+    from gear_whine_ros.physics.parameters import RigParameters
+    from gear_whine_ros.plant_options import PlantOptions
+    from gear_whine_ros.transport import Transport
+
     plant = params["plant_node"]
     rig = RigParameters.from_mapping(_pick(plant, RigParameters), origin="plant_node")
     transport = Transport.from_mapping(_pick(plant, Transport), origin="plant_node")

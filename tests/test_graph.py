@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -94,3 +96,17 @@ def test_bad_plant_option_names_the_parameter(tmp_path: Path) -> None:
     extra = _file(tmp_path, "plant_node:\n  ros__parameters:\n    mode: sometimes\n")
     with pytest.raises(ParameterError, match="'mode' = 'sometimes' is not one of lockstep"):
         validate("none", load_graph_parameters((*parameter_files("none"), extra)))
+
+
+def test_the_setups_are_the_controllers() -> None:
+    assert ("none", *CONTROLLERS) == CONTROLLER_SETUPS
+
+
+def test_reading_the_graph_compiles_nothing() -> None:
+    """What the launch file uses loads no numba, scipy or ROS (a fresh interpreter)."""
+    probe = ("import sys; from gear_whine_ros import graph; "
+             "graph.processes('B', foxglove=True, compose=True); graph.parameter_files('B'); "
+             "print(sorted({'numba', 'scipy', 'rclpy'} & set(sys.modules)))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         timeout=60, check=True, cwd=Path(__file__).resolve().parents[1])
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
