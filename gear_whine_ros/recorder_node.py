@@ -66,7 +66,6 @@ from gear_whine_ros.transport import (
 )
 
 COEFFICIENTS = (RIPPLE_COEFFICIENTS.name, FXLMS_COEFFICIENTS.name)
-TAKEN = (RECORD_BLOCK, RIG_TIMING, RIPPLE_COEFFICIENTS, FXLMS_COEFFICIENTS)
 PROGRESS_EVERY = 0.01  # [s] wall clock between progress messages, at most
 POLL = 0.001  # [s] wait when nothing has arrived
 QUIET = 0.3  # [s] without a message before a stopping recorder closes the bag
@@ -116,10 +115,17 @@ class RecorderNode(Node):
         self.progress_pub = None  # created once the weights' publisher is matched
         self.progress = -1
         self.progress_sent_at = 0.0
-        # The loop takes the messages itself, all that have arrived, every POLL s.
-        self.taps = Taps(self, "recorder_node_taps",
-                         {spec.name: (messages.message_class(spec.msgtype), qos(spec))
-                          for spec in TAKEN})
+        # The loop takes the messages itself, all that have arrived, every POLL s. The
+        # plant's streams and the FxLMS's weights on participants of their own: a killed
+        # FxLMS must not hold up the samples (ros.taps).
+        def tapped(specs):
+            return {spec.name: (messages.message_class(spec.msgtype), qos(spec))
+                    for spec in specs}
+
+        self.taps = Taps(self, "recorder_node_taps", tapped((RECORD_BLOCK, RIG_TIMING)))
+        self.weight_taps = Taps(self, "recorder_node_weights",
+                                tapped((RIPPLE_COEFFICIENTS, FXLMS_COEFFICIENTS)),
+                                own_participant=True)
 
     # ---------------------------------------------------------------- messages
     def on_message(self, topic: str, data: bytes, sent_ns: int = 0) -> None:
@@ -196,7 +202,8 @@ class RecorderNode(Node):
         """Whether /recorder/progress is out (with `fxlms`: once the weights' publisher,
         either coefficient topic's, is matched)."""
         if self.progress_pub is None and (not self.fxlms or any(
-                self.taps.subscriptions[name].get_publisher_count() for name in COEFFICIENTS)):
+                self.weight_taps.subscriptions[name].get_publisher_count()
+                for name in COEFFICIENTS)):
             self.progress_pub = self.create_publisher(Int64, RECORDER_PROGRESS.name,
                                                       qos(RECORDER_PROGRESS))
         return self.progress_pub is not None
@@ -213,11 +220,12 @@ class RecorderNode(Node):
 
     def take(self) -> int:
         """Record every message that has arrived on the taken topics; how many."""
-        return sum(self.take_topic(name) for name in self.taps.subscriptions)
+        return sum(self.take_topic(taps, name) for taps in (self.taps, self.weight_taps)
+                   for name in taps.subscriptions)
 
-    def take_topic(self, name: str) -> int:
+    def take_topic(self, taps: Taps, name: str) -> int:
         taken = 0
-        while (got := self.taps.take(name)) is not None:
+        while (got := taps.take(name)) is not None:
             self.on_message(name, got[0], got[1].get("source_timestamp", 0))
             taken += 1
         return taken
@@ -273,6 +281,7 @@ class RecorderNode(Node):
     def destroy_node(self) -> None:
         self.writer.close()  # also on an error: what was recorded stays readable
         self.taps.destroy()
+        self.weight_taps.destroy()
         super().destroy_node()
 
 

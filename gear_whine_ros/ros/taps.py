@@ -12,13 +12,27 @@ from collections.abc import Mapping
 import rclpy
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
+from rclpy.signals import SignalHandlerOptions
 
 
 class Taps:
-    """One raw subscription per topic: {topic: (message class, QoS)}, on `name`."""
+    """One raw subscription per topic: {topic: (message class, QoS)}, on `name`.
 
-    def __init__(self, node: Node, name: str, topics: Mapping[str, tuple[type, QoSProfile]]):
-        self.node = rclpy.create_node(name, context=node.context, use_global_arguments=False,
+    `own_participant`: on a DDS participant of their own (a second context) rather than
+    the node's. A participant's readers share its receive and event threads; a writer
+    whose process was killed (SIGKILL) can hold those up, and a reliable reader withholds
+    every later sample while a lost one waits for its repair: readers of a process that
+    may die must not share the participant of the stream that must not stop.
+    """
+
+    def __init__(self, node: Node, name: str, topics: Mapping[str, tuple[type, QoSProfile]],
+                 own_participant: bool = False):
+        self.context = None
+        context = node.context
+        if own_participant:
+            self.context = context = rclpy.Context()
+            rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(name, context=context, use_global_arguments=False,
                                       start_parameter_services=False)
         self.subscriptions = {
             topic: self.node.create_subscription(cls, topic, _never_called, profile, raw=True)
@@ -31,6 +45,8 @@ class Taps:
 
     def destroy(self) -> None:
         self.node.destroy_node()
+        if self.context is not None:
+            self.context.try_shutdown()
 
 
 def _never_called(_: bytes) -> None:  # the taps' node is never spun
