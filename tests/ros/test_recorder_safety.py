@@ -36,6 +36,7 @@ from gear_whine_ros.topics import (
     TICK_TOPICS,
 )
 from gear_whine_ros.transport import COEFFICIENT_COLUMNS, ORDER_ROWS, RECORD_COLUMNS, SAMPLE_ROWS
+from tests.ros.processes import stop
 from tests.ros.ros_domain import ros_domain
 
 REPO = Path(__file__).resolve().parents[2]
@@ -125,17 +126,6 @@ def _publish(context, count: int, rate: float = 2000.0, stop_if=None) -> list[fl
     return sent
 
 
-def _stop(proc: subprocess.Popen, sig: int) -> tuple[int, str]:
-    proc.send_signal(sig)  # the process this test started, by its PID
-    try:
-        _, err = proc.communicate(timeout=TIMEOUT)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    return proc.returncode, err
-
-
 def _stamps(path: Path) -> list[int]:
     bag = read_bag(path)
     return bag.time_ns[bag.indices(DRIVE_TORQUE.name)].tolist()
@@ -147,7 +137,7 @@ def test_sigint_gives_a_complete_bag_with_every_message(context, started,
     rec = _start_recorder(out)
     started.append(rec)
     _publish(context, 1000)
-    code, err = _stop(rec, signal.SIGINT)
+    code, _, err = stop(rec, signal.SIGINT, TIMEOUT)
     assert code == 0, err
     assert _stamps(out) == [k * PERIOD_NS for k in range(1, 1001)]
 
@@ -160,7 +150,7 @@ def test_sigkill_then_repair_recovers_every_closed_chunk(context, started,
     sent = _publish(context, 3000)
     time.sleep(3 * CHUNK_PERIOD)  # the recorder closes a chunk in this time
     killed_at = time.monotonic()
-    _stop(rec, signal.SIGKILL)
+    stop(rec, signal.SIGKILL, TIMEOUT)
     with pytest.raises(InputFileError, match="repair"):
         read_bag(out)  # unfinished: refused with the way out, not a traceback
     salvage = read_mcap(out / "bag.mcap", strict=False)
@@ -239,9 +229,8 @@ def test_weights_of_other_orders_or_malformed_are_not_recorded(context, started,
         else:
             report.publish(_coefficients(last, (1, 2, 3), last))
         time.sleep(0.005)
-    rec.send_signal(signal.SIGINT)  # the process this test started, by its PID
-    said, err = rec.communicate(timeout=TIMEOUT)
-    assert rec.returncode == 0 and "Traceback" not in err, err
+    code, said, err = stop(rec, signal.SIGINT, TIMEOUT)
+    assert code == 0 and "Traceback" not in err, err
     assert f"{FXLMS_COEFFICIENTS.name}: a malformed message not recorded" in err
     assert "lost: 10 ticks" in said, said
     weights = read_rig_bag(out)[FXLMS_WEIGHTS.name]

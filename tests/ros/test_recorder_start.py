@@ -20,6 +20,7 @@ from std_msgs.msg import Float64MultiArray
 
 from gear_whine_ros.ros.runtime import qos
 from gear_whine_ros.topics import FXLMS_COEFFICIENTS, RECORD_BLOCK, RECORDER_PROGRESS
+from tests.ros.processes import stop
 from tests.ros.ros_domain import ros_domain
 
 REPO = Path(__file__).resolve().parents[2]
@@ -67,12 +68,6 @@ def test_progress_is_announced_once_the_weights_can_be_recorded(tmp_path: Path,
                                       qos(FXLMS_COEFFICIENTS))
             assert _wait(lambda: node.count_publishers(RECORDER_PROGRESS.name) > 0)
         finally:
-            recorder.send_signal(signal.SIGINT)  # the process this test started, by its PID
-            try:
-                _, err = recorder.communicate(timeout=TIMEOUT)
-            finally:
-                if recorder.poll() is None:
-                    recorder.kill()
-                    recorder.wait()
+            code, _, err = stop(recorder, signal.SIGINT, TIMEOUT)
             node.destroy_node()
-        assert recorder.returncode == 0, err
+        assert code == 0, err
