@@ -71,6 +71,7 @@ from gear_whine_ros.transport import (
     SENSOR_COLUMNS,
     Transport,
     coefficient_rows,
+    tick_stamp,
     weights_due,
 )
 
@@ -203,7 +204,7 @@ class FxlmsNode(Node):
         the coefficients."""
         self.controller.enabled = index >= self.enable_tick
         before = self.controller.invalid_samples
-        stamp = round(index * self.period * 1e9)
+        stamp = tick_stamp(index, self.period)
         end = False  # blocks: the tick ends a block
         if self.observer is None:
             y = self.controller.update(theta, speed, error)

@@ -69,7 +69,7 @@ from gear_whine_ros.topics import (
     SENSOR_BLOCK,
     STEADY_TORQUE,
 )
-from gear_whine_ros.transport import RecordJoiner, Transport
+from gear_whine_ros.transport import RecordJoiner, Transport, tick_stamp
 
 SETTLE = 0.5  # [s] after discovery, for the peers' side of the matching to complete
 FINAL_WAIT = 10.0  # [s] longest wait for the recorder to confirm the last tick
@@ -160,7 +160,7 @@ class PlantNode(Node):
     # ---------------------------------------------------------------- helpers
     def stamp(self, k: int) -> int:
         """Stamp of tick k [ns], computed as the offline runner does."""
-        return round(k * self.plant.period * 1e9)
+        return tick_stamp(k, self.plant.period)
 
     def log_messages(self, lines: list[str]) -> None:
         for line in lines:

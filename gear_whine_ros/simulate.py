@@ -30,7 +30,13 @@ from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import MESH, Plant
 from gear_whine_ros.progress import Progress
 from gear_whine_ros.topics import MESH_FIELDS
-from gear_whine_ros.transport import WEIGHT_DECIMATION, RecordJoiner, Transport, weights_due
+from gear_whine_ros.transport import (
+    WEIGHT_DECIMATION,
+    RecordJoiner,
+    Transport,
+    tick_stamp,
+    weights_due,
+)
 
 BATCH_TICKS = 2000  # ticks per compiled call and bag write: amortised, yet flushed often
 MESH_COLUMN = {name: MESH.start + i for i, name in enumerate(MESH_FIELDS)}
@@ -235,8 +241,8 @@ def simulate(
 
 
 def _stamps(first: int, n: int, period: float) -> np.ndarray:
-    """Stamps [ns] of ticks first..first+n-1 as every node computes them: round(k T 1e9)."""
-    return np.round(np.arange(first, first + n) * period * 1e9).astype(np.int64)
+    """Stamps [ns] of ticks first..first+n-1 (transport.tick_stamp of each)."""
+    return record_stamps(np.arange(first, first + n) * period)
 
 
 def _sample_batches(plant: Plant, pid: PidSpeedController, fxlms: FxlmsController | None,
@@ -282,7 +288,7 @@ def _block_batches(plant: Plant, pid: PidSpeedController, fxlms: FxlmsController
         take_in(joiner.add(np.arange(first, first + block_size) * plant.period, rows,
                            applied))
         if fxlms is not None and weights_due(first, first + block_size - 1):
-            assembler.add_weights(round(plant.ticks * plant.period * 1e9), fxlms.weights)
+            assembler.add_weights(tick_stamp(plant.ticks, plant.period), fxlms.weights)
         if assembler.complete - assembler.written >= batch_ns:
             yield assembler.take()
     take_in(joiner.close(loop.applied_now()))

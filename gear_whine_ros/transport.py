@@ -53,8 +53,8 @@ import numpy as np
 
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics import kernel as kn
-from gear_whine_ros.physics.motor import HarmonicRipple, HeldRipple
-from gear_whine_ros.physics.parameters import _check, _coerce, _spec
+from gear_whine_ros.physics.motor import MAX_ORDER, HarmonicRipple, HeldRipple
+from gear_whine_ros.physics.parameters import MAX_TEETH, _check, _coerce, _spec
 from gear_whine_ros.topics import JOINT_NAMES, MESH_FIELDS
 
 TRANSPORTS = ("blocks", "samples")
@@ -123,13 +123,17 @@ COEFFICIENT_COLUMNS = ("time", "phase_joint", "phase_teeth", "limit", "gain", "o
                        "w_cos", "w_sin")
 RIPPLE_SAMPLE_COLUMNS = ("time", "torque_ripple")
 SAMPLE_ROWS, ORDER_ROWS = "sample", "order"
-MAX_ORDER = 50  # the FxLMS's own limit on a harmonic (control.fxlms)
-MAX_TEETH = 400  # the rig's limit on a tooth count (physics.parameters)
 
 
 def stamp_ns(time_s: float) -> int:
     """The stamp [ns] of a block time [s] (the plant's round(k T 1e9))."""
     return round(time_s * 1e9)
+
+
+def tick_stamp(k: int, period: float) -> int:
+    """The stamp [ns] of tick k (from 1, at k T), as every node and the offline runner
+    compute it."""
+    return stamp_ns(k * period)
 
 
 def weights_due(first_tick: int, last_tick: int, every: int = WEIGHT_DECIMATION) -> bool:

@@ -49,7 +49,7 @@ import numpy as np
 from gear_whine_ros.control.secondary_path import SecondaryPath
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.jit import kernel_jit
-from gear_whine_ros.physics.motor import HarmonicRipple
+from gear_whine_ros.physics.motor import MAX_ORDER, HarmonicRipple
 
 # Error signals, by the sampled quantity they use.
 ERROR_SIGNALS = (
@@ -103,12 +103,12 @@ class FxlmsConfig:
                 f"{', '.join(ERROR_SIGNALS)}"
             )
         if not self.harmonics or any(
-            not isinstance(h, int) or isinstance(h, bool) or not 1 <= h <= 50
+            not isinstance(h, int) or isinstance(h, bool) or not 1 <= h <= MAX_ORDER
             for h in self.harmonics
         ) or len(set(self.harmonics)) != len(self.harmonics):
             raise ParameterError(
                 f"fxlms parameter 'harmonics' = {self.harmonics!r} must be distinct integers "
-                "in [1, 50]"
+                f"in [1, {MAX_ORDER}]"
             )
         for name, low in (("step_size", 0.0), ("output_limit", 0.0), ("ramp_time", 0.0),
                           ("highpass_hz", 0.0), ("speed_filter_hz", 0.0)):

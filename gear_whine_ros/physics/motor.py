@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+MAX_ORDER = 50  # the highest harmonic h of a harmonic command (the FxLMS's limit too)
+
 
 @dataclass(frozen=True)
 class HarmonicRipple:

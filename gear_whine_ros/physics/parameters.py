@@ -44,6 +44,7 @@ def _spec(
 
 
 POSITIVE = {"low": 0.0, "low_open": True}
+MAX_TEETH = 400  # teeth of a gear, at most
 NON_NEGATIVE = {"low": 0.0}
 
 
@@ -53,9 +54,9 @@ class RigParameters:
 
     # --- gear pair geometry (paper, Section 2.2) -------------------------------------
     teeth_gear: int = _spec(70, "-", "teeth of the driving gear (subscript g)", "paper 2.2",
-                            low=12, high=400)
+                            low=12, high=MAX_TEETH)
     teeth_pinion: int = _spec(48, "-", "teeth of the driven pinion (subscript p)", "paper 2.2",
-                              low=12, high=400)
+                              low=12, high=MAX_TEETH)
     module: float = _spec(2e-3, "m", "normal module", "paper 2.2", **POSITIVE, high=0.05)
     pressure_angle_deg: float = _spec(20.0, "deg", "pressure angle alpha", "paper 2.2",
                                       low=10.0, high=35.0)
