@@ -11,13 +11,21 @@ down (those of at most MAX_BLOCK_RATE blocks per second). CPU per process [s] ov
 run, start-up included. Targets: 10 kHz held with the
 default block (moonshot 20 kHz); lock-step >= 1x (moonshot 3x); samples transport
 lock-step >= 0.3x.
+
+The interpreter that runs this runs every node too, so the venv picks the ROS 2
+distribution: `.venv/bin/python bench/graph.py ...` on Kilted, `.venv-jazzy/bin/python
+bench/graph.py ...` on Jazzy (scripts/venv.sh sets both up). The first line printed
+names the interpreter and its rclpy wheels.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import re
+import sys
 import tempfile
+from importlib import metadata
 from pathlib import Path
 
 from gear_whine_ros.bag.rig_bag import read_rig_bag
@@ -38,6 +46,13 @@ def _cpu(run: RigRun) -> str:
     cpu = {"plant": run.summary.get("cpu_s", math.nan)}
     cpu.update({k.removesuffix("_node"): v for k, v in run.cpu_s.items() if not math.isnan(v)})
     return ", ".join(f"{k} {v:.1f}" for k, v in cpu.items())
+
+
+def _ros_wheels() -> str:
+    """This interpreter and its rclpy wheels (ros-rclpy, and ros-jazzy-rclpy on Jazzy)."""
+    wheels = sorted(f"{d.metadata['Name']} {d.version}" for d in metadata.distributions()
+                    if re.fullmatch(r"ros(-[a-z]+)?-rclpy", d.metadata["Name"] or ""))
+    return f"{sys.executable}: {', '.join(wheels) or 'no rclpy wheel'}"
 
 
 def _setups(blocks: list[int]) -> list[tuple[str, str, int | None]]:
@@ -99,6 +114,7 @@ def main() -> None:
     parser.add_argument("--blocks", type=int, nargs="+", default=[1, 5, 10, 20])
     parser.add_argument("--rates", type=float, nargs="+", default=list(RATES))
     args = parser.parse_args()
+    print(_ros_wheels(), flush=True)
     if args.what == "lockstep":
         lockstep(args.seconds or 5.0, args.blocks)
     else:

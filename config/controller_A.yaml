@@ -1,9 +1,9 @@
 # Controller setup A of the paper: FxLMS with the error signal gear angular acceleration theta_g''.
 # Use after rig.yaml: --params-file rig.yaml --params-file controller_A.yaml
-plant_node:
+/**/plant_node:
   ros__parameters:
     fxlms: true                # wait for the FxLMS's command every block (tick with samples)
-fxlms_node:
+/**/fxlms_node:
   ros__parameters:
     error_signal: gear_angular_acceleration
     harmonics: [1, 2, 3]       # mesh orders cancelled
@@ -13,6 +13,6 @@ fxlms_node:
     control_start: 0.5         # [s] simulated: baseline before, control after
     weights_every: 10          # /fxlms/weights (viewers) after each block holding a 10th tick
     secondary_path: ""         # empty: the shipped table of the transport, config/secondary_path[_harmonic]_gear_angular_acceleration.csv
-recorder_node:
+/**/recorder_node:
   ros__parameters:
     fxlms: true                # start once the FxLMS's weights publisher is matched

@@ -5,7 +5,9 @@
 # The values below are the defaults at the paper's operating point; edit a copy to change them.
 # The rig's parameters are shared by every node (the plant integrates them, the PID takes
 # its set point and feed-forward start from them, the FxLMS its period and mesh orders),
-# hence the wildcard section.
+# hence the wildcard section. A node's own section is '/**/plant_node': the node of that
+# name in any namespace (rcl gives a section 'plant_node' to /plant_node only), so
+# `-r __ns:=/rig1` (gear-whine rig --namespace /rig1) keeps every value.
 /**:
   ros__parameters:
     use_sim_time: true         # every node follows the plant's /clock
@@ -17,7 +19,7 @@
     start: feedforward         # rest | feedforward
     transport: blocks          # blocks (real time at 10 kHz) | samples (the paper's timing)
     block_size: 20             # samples per block: the PID and the FxLMS answer once per block
-plant_node:
+/**/plant_node:
   ros__parameters:
     mode: lockstep             # lockstep | realtime
     duration: 0.0              # [s] simulated, then the plant stops (0: until stopped)
@@ -30,7 +32,7 @@ plant_node:
     command_max_age: 0.05      # [s] realtime: older commands are stale
     stats_period: 1.0          # [s] realtime: /rig/timing period
     monitor_rate: 100.0        # [Hz] blocks: per-sample topics for ROS tools (the bag has all)
-pid_node:
+/**/pid_node:
   ros__parameters:
     kp: 2.5                    # [N m s/rad]
     ki: 60.0                   # [N m/rad]
@@ -38,6 +40,6 @@ pid_node:
     output_min: -100.0         # [N m]
     output_max: 100.0          # [N m]
     speed_filter_hz: 50.0      # low-pass of the measured speed [Hz]
-recorder_node:
+/**/recorder_node:
   ros__parameters:
     output: ""                 # bag directory to create: set it (-p output:=DIR)

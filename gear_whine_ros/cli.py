@@ -123,6 +123,9 @@ def _parser() -> argparse.ArgumentParser:
     rig.add_argument("--domain-id", type=int, metavar="N",
                      help="ROS_DOMAIN_ID of the graph, 0-232 (default: the environment's, "
                           "else 0)")
+    rig.add_argument("--namespace", default="/", metavar="NS",
+                     help="ROS 2 namespace of every node and topic, e.g. /rig1 (default /); "
+                          "rigs of different namespaces share a domain without cross-talk")
     _transport_arguments(rig)
     rig.add_argument("--compose", action="store_true",
                      help="the plant, PID and FxLMS nodes in one process (rig_container, "
@@ -217,10 +220,18 @@ def _dispatch(args: argparse.Namespace) -> int:
 def _sections(config: str | None) -> dict:
     from pathlib import Path
 
+    from gear_whine_ros.config import parse_parameter_files
+    from gear_whine_ros.errors import ParameterError
     from gear_whine_ros.graph import load_graph_parameters
 
-    return (load_graph_parameters((Path(config),)) if config
-            else {"plant_node": {}, "pid_node": {}})
+    if not config:
+        return {"plant_node": {}, "pid_node": {}}
+    # rcl takes a file without node sections (empty, or a binary one read as a scalar);
+    # a --config that sets nothing is a mistake here.
+    if not parse_parameter_files((config,)):
+        raise ParameterError(f"parameter file {config}: no node sections (each holding "
+                             "'ros__parameters')")
+    return load_graph_parameters((Path(config),))
 
 
 def _pick(values: dict, cls: type) -> dict:
@@ -386,7 +397,8 @@ def _rig(args: argparse.Namespace) -> int:
     run = run_rig(args.controller, args.duration, Path(args.out), args.mode, args.rate,
                   Path(args.params) if args.params else None, args.domain_id,
                   echo=not args.quiet, foxglove=args.foxglove, transport=args.transport,
-                  block_size=args.block_size, compose=args.compose)
+                  block_size=args.block_size, compose=args.compose,
+                  namespace=args.namespace)
     failed = {name: code for name, code in run.exit_codes.items() if code not in (0, None)}
     if run.exit_codes.get("plant_node") != 0 or not run.bag.is_dir():
         print(f"rig: the plant stopped with exit code {run.exit_codes.get('plant_node')}; "

@@ -1,6 +1,6 @@
 """Live view of the rig in Foxglove: a WebSocket server on 127.0.0.1 (foxglove-sdk), ROS-free.
 
-One Foxglove channel per rig topic (topics.TOPICS), each advertised with the ROS 2
+One Foxglove channel per rig topic (topics.LIVE_TOPICS), each advertised with the ROS 2
 message definition (``ros2msg`` schema, from the rosbags typestore that also writes
 the bags' schemas) and message encoding ``cdr``: the serialized messages the nodes
 exchange are forwarded byte for byte, never decoded here. The log time of a message
@@ -28,7 +28,7 @@ from foxglove.websocket import Capability
 from gear_whine_ros.bag.rig_bag import TYPESTORE
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics.parameters import _check, _spec
-from gear_whine_ros.topics import TOPICS, TopicSpec
+from gear_whine_ros.topics import LIVE_TOPICS, TopicSpec
 
 HOST = "127.0.0.1"  # loopback only, by design (module doc)
 DEFAULT_PORT = 8765  # Foxglove's default for a WebSocket connection
@@ -105,7 +105,7 @@ def _port_message(port: int, reason: str) -> str:
 class FoxgloveBridge:
     """A Foxglove WebSocket server on 127.0.0.1 with one CDR channel per rig topic."""
 
-    def __init__(self, port: int = DEFAULT_PORT, topics: Sequence[TopicSpec] = TOPICS,
+    def __init__(self, port: int = DEFAULT_PORT, topics: Sequence[TopicSpec] = LIVE_TOPICS,
                  name: str = "gear_whine_ros rig") -> None:
         FoxgloveOptions(port=port)  # a bad port is a ParameterError naming the range
         # An own context: two bridges in one process (tests) keep their channels apart.

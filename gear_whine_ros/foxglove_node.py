@@ -1,6 +1,6 @@
 """foxglove_node: the rig topics live in Foxglove, a thin node on `foxglove_bridge`.
 
-Subscribes to every rig topic (topics.TOPICS) serialized (`raw=True`) and hands the
+Subscribes to every rig topic (topics.LIVE_TOPICS) serialized (`raw=True`) and hands the
 bytes, unchanged, to a Foxglove WebSocket server on 127.0.0.1:`port` (Foxglove: Open
 connection, Foxglove WebSocket, ws://127.0.0.1:8765; layout config/foxglove_layout.json).
 
@@ -26,11 +26,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from gear_whine_ros.foxglove_bridge import FoxgloveBridge, FoxgloveOptions
-from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.parameters import declare
 from gear_whine_ros.ros.runtime import SPIN_STEP, run_node
 from gear_whine_ros.ros.taps import Taps
-from gear_whine_ros.topics import TOPICS
+from gear_whine_ros.topics import LIVE_TOPICS
 
 # Newest message only, no resends: the view samples, it never holds the rig back.
 LIVE_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -47,9 +46,8 @@ class FoxgloveNode(Node):
         self.bridge = FoxgloveBridge(self.options.port)
         # Like the recorder's: the loop takes the newest message of each topic itself.
         self.live = Taps(self, "foxglove_node_taps",
-                         {spec.name: (messages.message_class(spec.msgtype), LIVE_QOS)
-                          for spec in TOPICS})
-        print(f"foxglove_node: live view on {self.bridge.url} ({len(TOPICS)} topics, "
+                         dict.fromkeys(LIVE_TOPICS, LIVE_QOS))
+        print(f"foxglove_node: live view on {self.bridge.url} ({len(LIVE_TOPICS)} topics, "
               f"at most {self.options.max_rate:g} messages/s each)", flush=True)
 
     def take(self) -> int:

@@ -35,25 +35,29 @@ import sys
 from dataclasses import dataclass
 
 import numpy as np
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
 
 from gear_whine_ros.closed_loop import ERROR_COLUMNS
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
 from gear_whine_ros.control.observer import Observer
 from gear_whine_ros.control.secondary_path import command_path_mismatch, load_secondary_path
 from gear_whine_ros.drive.drive_options import DriveOptions
+from gear_whine_ros.drive.lifecycle import DriveError
 from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.health import ControllerState, Health, drive_health, fxlms_health
 from gear_whine_ros.physics.motor import HarmonicRipple
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.block_wire import BlockWire
+from gear_whine_ros.ros.diagnostics import DiagnosticsPublisher
 from gear_whine_ros.ros.messages import message_class
 from gear_whine_ros.ros.parameters import declare, declare_value
 from gear_whine_ros.ros.runtime import qos, run_node
-from gear_whine_ros.ros.torque_sinks import TopicSink, TorqueSink, make_sink
+from gear_whine_ros.ros.torque_sinks import CanDriveSink, TopicSink, TorqueSink, make_sink
 from gear_whine_ros.ros.wire import MessageReader
 from gear_whine_ros.topics import (
     ENCODER,
@@ -88,8 +92,9 @@ class _Tick:
     error: float | None = None
 
 
-class FxlmsNode(Node):
-    """Encoder + error signal in, torque ripple out, one answer per tick."""
+class FxlmsNode(LifecycleNode):
+    """Encoder + error signal in, torque ripple out, one answer per tick; a managed node
+    whose states a CAN drive follows (see the module docstring)."""
 
     def __init__(self, sink: TorqueSink | None = None, **kwargs: object) -> None:
         super().__init__("fxlms_node", **kwargs)
@@ -105,6 +110,12 @@ class FxlmsNode(Node):
                                  "for a replayed bag whose plant does not react")
         self.weights_every = declare_value(self, "weights_every", 10,
                                            "publish /fxlms/weights every N ticks")
+        autostart = declare_value(self, "autostart", False, "configure and activate at "
+                                  "start (a CAN drive follows the managed-node states; "
+                                  "gear-whine rig and the launch file set it)")
+        if not isinstance(autostart, bool):
+            raise ParameterError(f"parameter 'autostart' = {autostart!r} must be true or "
+                                 "false")
         if not (isinstance(self.weights_every, int) and self.weights_every >= 1):
             raise ParameterError(f"parameter 'weights_every' = {self.weights_every!r} must "
                                  "be an integer >= 1")
@@ -129,7 +140,7 @@ class FxlmsNode(Node):
             Observer(warm).update_in_block(0.0, 0.0, 0.0, True)
         self.observer = Observer(self.controller) if observer else None
         drive = declare(self, DriveOptions, prefix="drive.")
-        self.weights_pub = self.create_publisher(Float64MultiArray, FXLMS_WEIGHTS.name,
+        self.weights_pub = self.create_publisher(Float64MultiArray, FXLMS_WEIGHTS.relative,
                                                  qos(FXLMS_WEIGHTS))
         # The recorder's weights: in the coefficients answering each block (the topic
         # sink with blocks), else in a report of them, created before the sink so that
@@ -137,14 +148,22 @@ class FxlmsNode(Node):
         topic_sink = isinstance(sink, TopicSink) if sink is not None else drive.sink == "topic"
         self.report = None
         if not (self.transport.blocks and topic_sink):
-            self.report = self.create_publisher(Float64MultiArray, FXLMS_COEFFICIENTS.name,
+            self.report = self.create_publisher(Float64MultiArray, FXLMS_COEFFICIENTS.relative,
                                                 qos(FXLMS_COEFFICIENTS))
             self.report_wire = BlockWire(ORDER_ROWS, COEFFICIENT_COLUMNS)
         self.sink = sink if sink is not None else make_sink(self, drive, rig.sensor_period,
-                                                            self.transport)
+                                                            self.transport, activate=False)
+        self.drive = self.sink if isinstance(self.sink, CanDriveSink) else None
+        if self.drive is not None:
+            self.create_service(Trigger, "~/clear_fault", self.on_clear_fault)
         self.pending: dict[int, _Tick] = {}
         self.ticks = 0
         self.bad_messages = 0
+        self.reported: tuple[np.ndarray | None, int] = (None, 0)  # weights, bad samples
+        self.diagnostics = DiagnosticsPublisher(self, self.health)
+        if autostart:
+            self.trigger_configure()
+            self.trigger_activate()
         signal = config.error_signal
         self.block = self.transport.control_block
         if observer:  # a replayed bag: its per-sample topics
@@ -153,13 +172,13 @@ class FxlmsNode(Node):
         # Serialized in (read in place): a block costs microseconds.
         self.error_column = 1 + ERROR_COLUMNS[signal]  # the time column first
         self.blocks = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
-        self.create_subscription(Float64MultiArray, SENSOR_BLOCK.name, self.on_block,
+        self.create_subscription(Float64MultiArray, SENSOR_BLOCK.relative, self.on_block,
                                  qos(SENSOR_BLOCK), raw=True)
 
     def subscribe_sample_topics(self, signal: str) -> None:
         """The encoder and the error signal's topic, paired by stamp (observer mode)."""
         self.encoder = MessageReader(ENCODER, ("position", "velocity"))
-        self.create_subscription(JointState, ENCODER.name, self.on_encoder, qos(ENCODER),
+        self.create_subscription(JointState, ENCODER.relative, self.on_encoder, qos(ENCODER),
                                  raw=True)
         self.velocity_error = signal == "gear_angular_velocity"  # from the encoder itself
         if not self.velocity_error:
@@ -169,8 +188,8 @@ class FxlmsNode(Node):
                 "pinion_angular_acceleration": (PINION_ANGULAR_ACCEL, "accel.angular.z"),
             }[signal]
             self.error = MessageReader(spec, (field,))
-            self.create_subscription(message_class(spec.msgtype), spec.name, self.on_error,
-                                     qos(spec), raw=True)
+            self.create_subscription(message_class(spec.msgtype), spec.relative,
+                                     self.on_error_signal, qos(spec), raw=True)
 
     def on_block(self, data: bytes) -> None:
         """The plant's samples: a block (blocks), or one tick (samples)."""
@@ -235,7 +254,7 @@ class FxlmsNode(Node):
             tick.error = values[5]
         self._answer(stamp)
 
-    def on_error(self, data: bytes) -> None:
+    def on_error_signal(self, data: bytes) -> None:
         read = self.error.read(data)
         if read is None:
             self._report_bad()
@@ -268,6 +287,71 @@ class FxlmsNode(Node):
             self.weights_pub.publish(messages.labelled_array(self.controller.weight_fields(),
                                                              self.controller.weights))
 
+    def health(self) -> list[Health]:
+        """/diagnostics: the controller's state since the last report, the drive's."""
+        c = self.controller
+        bad = c.invalid_samples + self.bad_messages
+        previous, bad_before = self.reported
+        state = ControllerState(c.enabled, c.adapting, c.diverged, c.holding, c.saturation,
+                                c.weights.copy())
+        self.reported = (state.weights, bad)
+        checks = [fxlms_health(state, previous, bad - bad_before)]
+        if self.drive is not None:
+            checks.append(drive_health(self.drive.status()))
+        return checks
+
+    # ---------------------------------------------------------------- managed states
+    def _drive_step(self, step: str, method: str) -> TransitionCallbackReturn:
+        """A transition's drive step, the CAN drive's `method` (nothing without one):
+        FAILURE, said in one line, when the drive cannot do it."""
+        if self.drive is None:
+            return TransitionCallbackReturn.SUCCESS
+        try:
+            getattr(self.drive, method)()
+        except DriveError as exc:
+            self.get_logger().error(f"{exc}")
+            return TransitionCallbackReturn.FAILURE
+        self.get_logger().info(f"drive {step}: {self.drive.status().lifecycle}")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._drive_step("configured", "configure")
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        result = self._drive_step("activated", "activate")
+        return result if result != TransitionCallbackReturn.SUCCESS else super().on_activate(
+            state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        result = self._drive_step("deactivated", "deactivate")
+        return result if result != TransitionCallbackReturn.SUCCESS else \
+            super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._drive_step("cleaned up", "cleanup")
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._drive_step("shut down", "cleanup")
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        # Whatever failed: the drive at zero torque, idle, the bus closed (unconfigured).
+        return self._drive_step("reset after an error", "cleanup")
+
+    def on_clear_fault(self, request: Trigger.Request,
+                       response: Trigger.Response) -> Trigger.Response:
+        """~/clear_fault (std_srvs/Trigger): the drive's fault reset, the ripple fading in
+        again when active."""
+        fault = self.drive.status().fault
+        try:
+            self.drive.clear_fault()
+        except DriveError as exc:
+            response.success, response.message = False, str(exc)
+            return response
+        response.success = True
+        response.message = (f"cleared: {fault}" if fault else "no fault to clear") + \
+            f"; the drive is {self.drive.status().lifecycle}"
+        return response
+
     def _report_bad(self) -> None:
         self.bad_messages += 1
         if self.bad_messages == 1:
@@ -275,7 +359,9 @@ class FxlmsNode(Node):
                                       "held (reported once)")
 
     def destroy_node(self) -> None:
-        self.sink.close()  # the last command is zero ripple
+        # The last command is zero ripple; a constructor that failed has no sink yet.
+        if hasattr(self, "sink"):
+            self.sink.close()
         super().destroy_node()
 
 

@@ -17,7 +17,13 @@ from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from gear_whine_ros.config import ROS_PARAMETERS, load_parameter_file
+from gear_whine_ros.config import (
+    ROS_PARAMETERS,
+    load_parameter_files,
+    namespace_error,
+    parse_parameter_files,
+    qualified_name,
+)
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.resources import config_dir
 
@@ -63,7 +69,8 @@ class NodeSpec:
         return frozenset(names)
 
 
-FXLMS_NODE_OPTIONS = frozenset({"secondary_path", "control_start", "weights_every", "observer"})
+FXLMS_NODE_OPTIONS = frozenset({"secondary_path", "control_start", "weights_every", "observer",
+                                "autostart"})
 RECORDER = NodeSpec("recorder_node", "gear_whine_ros.recorder_node",
                     frozenset({"output", "chunk_period", "sensor_rate", "fxlms"}),
                     (TRANSPORT,))
@@ -123,6 +130,28 @@ def processes(controller: str, foxglove: bool = False,
     return (*alone, Process(CONTAINER, "gear_whine_ros.rig_container", together))
 
 
+# rclpy's time source listens on the absolute /clock: each rig of a namespace publishes
+# and takes its own (NS/clock), or two rigs in one domain would share a simulated time.
+CLOCK_REMAP = ("/clock", "clock")
+
+
+def check_namespace(namespace: str) -> str:
+    """The namespace, or a ParameterError saying why it is not one (rmw's rules)."""
+    reason = ("must be a string" if not isinstance(namespace, str)
+              else "must be absolute (start with '/')" if not namespace.startswith("/")
+              else namespace_error(namespace))
+    if reason:
+        raise ParameterError(f"namespace {namespace!r} is not a ROS 2 namespace: {reason}")
+    return namespace
+
+
+def ros_arguments(namespace: str = "/") -> tuple[str, ...]:
+    """The --ros-args that put a node into the rig's namespace (none for the root)."""
+    if check_namespace(namespace) == "/":
+        return ()
+    return ("-r", f"__ns:={namespace}", "-r", ":=".join(CLOCK_REMAP))
+
+
 def parameter_files(controller: str, directory: Path | None = None) -> tuple[Path, ...]:
     """The shipped parameter files of a setup: the rig's, then the controller's."""
     _check_setup(controller)
@@ -136,19 +165,26 @@ def _check_setup(controller: str) -> None:
                              f"{', '.join(CONTROLLER_SETUPS)}")
 
 
-def load_graph_parameters(files: tuple[Path, ...]) -> dict[str, dict[str, Any]]:
-    """Each node's parameters from parameter files (later files win), checked by name."""
+def load_graph_parameters(files: tuple[Path, ...],
+                          namespace: str = "/") -> dict[str, dict[str, Any]]:
+    """What rcl gives each node of the graph in `namespace` from these files, given in
+    this order (config.load_parameter_files); a parameter a node's own section names
+    that the node does not declare is an error naming the file."""
     known = {n.name: set(n.parameters) for n in ALL_NODES}
-    merged: dict[str, dict[str, Any]] = {n: {} for n in NODE_NAMES}
-    for path in files:
-        for node, values in load_parameter_file(path, NODE_NAMES, known).items():
-            spec = next(n for n in ALL_NODES if n.name == node)
-            unknown = sorted(set(values) - spec.parameters - ROS_PARAMETERS)
+    params = load_parameter_files(files, NODE_NAMES, known, check_namespace(namespace))
+    for section in parse_parameter_files(files):
+        if "*" in section.name:  # wildcards: checked against every node they apply to
+            continue
+        for spec in ALL_NODES:
+            if not section.applies_to(qualified_name(namespace, spec.name)):
+                continue
+            unknown = [p for p in section.parameters
+                       if p.name not in spec.parameters | ROS_PARAMETERS]
             if unknown:
-                raise ParameterError(f"parameter file {path}: unknown parameter "
-                                     f"{', '.join(repr(u) for u in unknown)} of node {node}")
-            merged[node].update(values)
-    return merged
+                raise ParameterError(
+                    f"parameter file {unknown[0].origin}: unknown parameter "
+                    f"{', '.join(repr(p.name) for p in unknown)} of node {spec.name}")
+    return params
 
 
 def _pick(values: Mapping[str, Any], cls: type) -> dict[str, Any]:

@@ -54,13 +54,13 @@ class PidNode(Node):
         PidSpeedController(gains, target, period).update_block(np.full(self.block, target))
         if rig.start == "feedforward":
             self.pid.preset(rig.load_torque * g.base_radius_gear / g.base_radius_pinion, target)
-        self.publisher = self.create_publisher(WrenchStamped, STEADY_TORQUE.name,
+        self.publisher = self.create_publisher(WrenchStamped, STEADY_TORQUE.relative,
                                                qos(STEADY_TORQUE))
         self.wire = TickWire()
         self.bad_messages = 0
         # Serialized in, serialized out: a block costs microseconds, not a deserialisation.
         self.blocks = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
-        self.create_subscription(Float64MultiArray, SENSOR_BLOCK.name, self.on_block,
+        self.create_subscription(Float64MultiArray, SENSOR_BLOCK.relative, self.on_block,
                                  qos(SENSOR_BLOCK), raw=True)
 
     def on_block(self, data: bytes) -> None:

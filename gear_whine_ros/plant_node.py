@@ -45,6 +45,7 @@ from std_msgs.msg import Float64MultiArray, Int64
 
 from gear_whine_ros.command_gate import CommandGate
 from gear_whine_ros.errors import GraphError, InputFileError
+from gear_whine_ros.health import Health, commands_health, timing_health
 from gear_whine_ros.physics.motor import HarmonicRipple, HeldRipple, MotorCommand
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import Plant
@@ -57,6 +58,7 @@ from gear_whine_ros.realtime import (
     realtime_process,
 )
 from gear_whine_ros.ros import messages
+from gear_whine_ros.ros.diagnostics import DiagnosticsPublisher
 from gear_whine_ros.ros.parameters import declare
 from gear_whine_ros.ros.plant_inputs import RIPPLE, STEADY, PlantInputs
 from gear_whine_ros.ros.plant_outputs import PlantOutputs
@@ -97,7 +99,7 @@ class PlantNode(Node):
         self.options.check_recorder_window(self.block)
         self.outputs = PlantOutputs(self, self.plant.period, self.block, clock_every,
                                     self.transport.blocks, self.options.recorder_window)
-        self.timing_pub = self.create_publisher(Float64MultiArray, RIG_TIMING.name,
+        self.timing_pub = self.create_publisher(Float64MultiArray, RIG_TIMING.relative,
                                                 qos(RIG_TIMING))
         # What the PID's preset answers before its first block (control.pid.preset).
         self.initial_steady = (self.plant.static_drive_torque
@@ -117,7 +119,7 @@ class PlantNode(Node):
         self.realtime = self.options.mode == "realtime"
         self.inputs = PlantInputs(self, self.transport.blocks, self.on_command,
                                   self.on_invalid)
-        self.create_subscription(Int64, RECORDER_PROGRESS.name, self.on_progress,
+        self.create_subscription(Int64, RECORDER_PROGRESS.relative, self.on_progress,
                                  qos(RECORDER_PROGRESS))
         rate = self.options.monitor_rate
         self.monitor_every = (0 if rate == 0 else
@@ -125,6 +127,11 @@ class PlantNode(Node):
         self.joiner = RecordJoiner()
         self.ticks = 0
         self.wall = 0.0
+        self.started = math.nan  # [s] perf_counter at the first tick
+        self.health_marks = (0, 0, 0)  # blocks, late blocks, invalid commands: last report
+        # No timer: the plant's own loop publishes (publish_block, wait).
+        self.diagnostics = DiagnosticsPublisher(self, self.health, timer=False,
+                                                own_participant=True)
 
     # ---------------------------------------------------------------- callbacks
     def on_command(self, source: str, stamp: int, value: Any) -> None:
@@ -191,6 +198,7 @@ class PlantNode(Node):
             self.outputs.torque(self.stamp(last - 1), float(applied[-1, 2]),
                                 float(applied[-1, 1]))
         self.outputs.clock_passed(last - len(rows), last, self.stamp(last))
+        self.diagnostics.publish_due()
 
     # ---------------------------------------------------------------- the run
     def run(self, spin: Callable[[float], None], stopped: Callable[[], bool]) -> int:
@@ -203,7 +211,7 @@ class PlantNode(Node):
                 else "samples")
         self.get_logger().info(f"every peer is there: {self.options.mode}, "
                                f"{self.rig.sensor_rate:g} Hz, {what}, ticking")
-        start = time.perf_counter()
+        start = self.started = time.perf_counter()
         try:
             if self.transport.blocks:
                 (self.run_realtime_blocks if self.realtime
@@ -360,6 +368,23 @@ class PlantNode(Node):
                   if self.options.fxlms else 0.0)
         return float(self.latest.held(STEADY)), ripple
 
+    def health(self) -> list[Health]:
+        """/diagnostics: the pacing and the controllers' commands since the last report."""
+        invalid = sum(self.invalid.values()) + self.latest.invalid + sum(
+            s.invalid for s in self.gate.sources.values())
+        blocks, late = len(self.stats.lateness), self.stats.misses
+        b0, l0, i0 = self.health_marks
+        self.health_marks = (blocks, late, invalid)
+        wall = time.perf_counter() - self.started
+        factor = self.ticks * self.plant.period / wall if wall > 0 else 0.0
+        topics = {STEADY: STEADY_TORQUE.name, RIPPLE: " or ".join(self.inputs.ripple_topics)}
+        if self.realtime:
+            silent = {topics[n]: s.stale for n, s in self.latest.sources.items()}
+        else:
+            silent = {topics[n]: s.dropped for n, s in self.gate.sources.items()}
+        return [timing_health(self.realtime, blocks - b0, late - l0, factor),
+                commands_health(silent, invalid - i0)]
+
     def publish_timing(self) -> None:
         window = self.stats.window()  # since the last publication: percentiles stay cheap
         self.timing_pub.publish(messages.labelled_array(tuple(window), list(window.values())))
@@ -371,6 +396,7 @@ class PlantNode(Node):
             return True
         deadline = time.monotonic() + timeout
         while not stopped():
+            self.diagnostics.publish_due()
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 return done()
@@ -390,19 +416,20 @@ class PlantNode(Node):
 
     def missing_peers(self) -> list[str]:
         missing = []
-        if self.count_publishers(STEADY_TORQUE.name) == 0:
+        if self.count_publishers(STEADY_TORQUE.relative) == 0:
             missing.append(f"pid_node (nobody publishes {STEADY_TORQUE.name})")
         ripple_topics = self.inputs.ripple_topics
-        if self.options.fxlms and not any(self.count_publishers(t) for t in ripple_topics):
+        if self.options.fxlms and not any(self.count_publishers(spec.relative)
+                                          for spec in self.inputs.ripple_specs):
             missing.append(f"fxlms_node (nobody publishes {' or '.join(ripple_topics)})")
-        if self.options.recorder and (self.count_publishers(RECORDER_PROGRESS.name) == 0
-                                      or self.count_subscribers(RECORD_BLOCK.name) == 0):
+        if self.options.recorder and (self.count_publishers(RECORDER_PROGRESS.relative) == 0
+                                      or self.count_subscribers(RECORD_BLOCK.relative) == 0):
             missing.append("recorder_node (start it, or set recorder:=false)")
         # The controllers' input: the sensor blocks (of one sample with samples).
         readers = 1 + int(self.options.fxlms)
-        if not missing and self.count_subscribers(SENSOR_BLOCK.name) < readers:
+        if not missing and self.count_subscribers(SENSOR_BLOCK.relative) < readers:
             missing.append(f"{readers} subscribers of {SENSOR_BLOCK.name} (have "
-                           f"{self.count_subscribers(SENSOR_BLOCK.name)})")
+                           f"{self.count_subscribers(SENSOR_BLOCK.relative)})")
         return missing
 
     def wait_for_peers(self, spin, stopped) -> None:
@@ -464,6 +491,12 @@ class PlantNode(Node):
         if self.realtime:
             out["timing"] = self.stats.summary()
         return out
+
+
+    def destroy_node(self) -> None:
+        if hasattr(self, "diagnostics"):  # a constructor that failed has none
+            self.diagnostics.destroy()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -8,7 +8,7 @@ writes for the same samples. /fxlms/weights: the weights the FxLMS sent in its
 coefficients (/drive/ripple_coefficients with blocks and the topic sink, else its
 report /fxlms/coefficients), stamped with their time, after each control block that
 holds a tenth tick (transport.weights_due, as the offline runner records them).
-/rig/timing gets the latest tick. Messages are taken serialized, without a callback
+/rig/timing and /diagnostics get the latest tick. Messages are taken serialized, without a callback
 each (ros.taps).
 
 The recorder tells the plant how far it got (/recorder/progress: the latest tick it
@@ -34,20 +34,23 @@ import time
 from collections import deque
 
 from rclpy.node import Node
+from rclpy.qos import ReliabilityPolicy
 from std_msgs.msg import Int64
 
 from gear_whine_ros.bag.rig_bag import RigBagWriter
 from gear_whine_ros.bag.tick_assembly import TickAssembler, record_stamps, ticks_batch
 from gear_whine_ros.control.fxlms import weight_fields
 from gear_whine_ros.errors import InputFileError, ParameterError
+from gear_whine_ros.health import Health, recording_health
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.block_wire import BlockWire
+from gear_whine_ros.ros.diagnostics import DiagnosticsPublisher
 from gear_whine_ros.ros.parameters import declare, declare_value
 from gear_whine_ros.ros.runtime import qos, run_node
 from gear_whine_ros.ros.taps import Taps
 from gear_whine_ros.topics import (
+    DIAGNOSTICS,
     FXLMS_COEFFICIENTS,
     RECORD_BLOCK,
     RECORDER_PROGRESS,
@@ -101,14 +104,15 @@ class RecorderNode(Node):
                                    "only once their publisher is matched")
         if not isinstance(self.fxlms, bool):
             raise ParameterError(f"parameter 'fxlms' = {self.fxlms!r} must be true or false")
-        self.writer = RigBagWriter(output, extra_topics=(RIG_TIMING,))
+        self.writer = RigBagWriter(output, extra_topics=(RIG_TIMING, DIAGNOSTICS))
         self.assembler = TickAssembler(hold_ns=round(HOLD * 1e9),
                                        period_ns=round(self.period_ns))
         self.record_wire = BlockWire(SAMPLE_ROWS, RECORD_COLUMNS)
         self.coefficient_wire = BlockWire(ORDER_ROWS, COEFFICIENT_COLUMNS)
         self.chunk_closed_at = self.taken_at = time.monotonic()
         self.latest_stamp = 0
-        self.timing: deque[tuple[int, bytes]] = deque()  # written once their tick is
+        # /rig/timing and /diagnostics: (topic, latest tick, bytes), written once it is.
+        self.timing: deque[tuple[str, int, bytes]] = deque()
         self.arrivals: deque[tuple[int, float]] = deque()  # (latest tick, when it came)
         self.written_arrival = -1  # [ns] the latest tick that came HOLD_WALL ago
         self.malformed: dict[str, int] = {}
@@ -119,13 +123,22 @@ class RecorderNode(Node):
         # plant's streams and the FxLMS's weights on participants of their own: a killed
         # FxLMS must not hold up the samples (ros.taps).
         def tapped(specs):
-            return {spec.name: (messages.message_class(spec.msgtype), qos(spec))
-                    for spec in specs}
+            return {spec: qos(spec) for spec in specs}
 
         self.taps = Taps(self, "recorder_node_taps", tapped((RECORD_BLOCK, RIG_TIMING)))
         self.weight_taps = Taps(self, "recorder_node_weights",
                                 tapped((RIPPLE_COEFFICIENTS, FXLMS_COEFFICIENTS)),
                                 own_participant=True)
+        # Every node's health, a killed FxLMS's too, on a third participant and best
+        # effort: a best-effort reader never waits for a lost sample's repair, so it
+        # keeps draining what the plant sends it (a stalled reader of the plant's can
+        # hold up the plant's sending, and with it the samples).
+        best_effort = qos(DIAGNOSTICS)
+        best_effort.reliability = ReliabilityPolicy.BEST_EFFORT
+        self.health_taps = Taps(self, "recorder_node_health", {DIAGNOSTICS: best_effort},
+                                own_participant=True)
+        self.all_taps = (self.taps, self.weight_taps, self.health_taps)
+        self.diagnostics = DiagnosticsPublisher(self, self.health)
 
     # ---------------------------------------------------------------- messages
     def on_message(self, topic: str, data: bytes, sent_ns: int = 0) -> None:
@@ -138,8 +151,8 @@ class RecorderNode(Node):
                 self.latest_stamp = max(self.latest_stamp, int(stamps[-1]))
                 self.arrivals.append((self.latest_stamp, time.monotonic()))
                 return
-        elif topic == RIG_TIMING.name:
-            self.timing.append((self.latest_stamp, data))
+        elif topic in (RIG_TIMING.name, DIAGNOSTICS.name):
+            self.timing.append((topic, self.latest_stamp, data))
             return
         elif topic in COEFFICIENTS and self.on_coefficients(data):
             return
@@ -183,9 +196,9 @@ class RecorderNode(Node):
         ticks = self.assembler.take(flush, self.written_arrival)
         if len(ticks):
             self.writer.write(ticks_batch(ticks, with_weights=len(ticks.weights_stamps) > 0))
-        while self.timing and (flush or self.timing[0][0] <= self.assembler.written):
-            stamp, data = self.timing.popleft()
-            self.writer.write_raw(RIG_TIMING.name, max(stamp, 0), data)
+        while self.timing and (flush or self.timing[0][1] <= self.assembler.written):
+            topic, stamp, data = self.timing.popleft()
+            self.writer.write_raw(topic, max(stamp, 0), data)
 
     def ready(self) -> bool:
         """Enough ticks beyond the holds for a write."""
@@ -198,13 +211,20 @@ class RecorderNode(Node):
         beyond = min(self.assembler.complete - self.assembler.hold_ns, due)
         return beyond - self.assembler.written >= WRITE_EVERY * 1e9
 
+    def health(self) -> list[Health]:
+        """/diagnostics: what is written and what was lost so far."""
+        size = sum(f.stat().st_size for f in self.writer.path.glob("*.mcap"))
+        a = self.assembler
+        return [recording_health(sum(self.writer.counts.values()), size, a.lost_ticks,
+                                 a.lost_weights, sum(self.malformed.values()))]
+
     def announced(self) -> bool:
         """Whether /recorder/progress is out (with `fxlms`: once the weights' publisher,
         either coefficient topic's, is matched)."""
         if self.progress_pub is None and (not self.fxlms or any(
                 self.weight_taps.subscriptions[name].get_publisher_count()
                 for name in COEFFICIENTS)):
-            self.progress_pub = self.create_publisher(Int64, RECORDER_PROGRESS.name,
+            self.progress_pub = self.create_publisher(Int64, RECORDER_PROGRESS.relative,
                                                       qos(RECORDER_PROGRESS))
         return self.progress_pub is not None
 
@@ -220,7 +240,7 @@ class RecorderNode(Node):
 
     def take(self) -> int:
         """Record every message that has arrived on the taken topics; how many."""
-        return sum(self.take_topic(taps, name) for taps in (self.taps, self.weight_taps)
+        return sum(self.take_topic(taps, name) for taps in self.all_taps
                    for name in taps.subscriptions)
 
     def take_topic(self, taps: Taps, name: str) -> int:
@@ -233,6 +253,7 @@ class RecorderNode(Node):
     def run(self, spin, stopped) -> int:
         try:
             while not stopped():
+                self.diagnostics.publish_due()
                 if self.take():
                     self.taken_at = time.monotonic()
                     self.update_progress()
@@ -279,9 +300,11 @@ class RecorderNode(Node):
                               or "none"), flush=True)
 
     def destroy_node(self) -> None:
-        self.writer.close()  # also on an error: what was recorded stays readable
-        self.taps.destroy()
-        self.weight_taps.destroy()
+        # Also after an error, in the constructor too: what was recorded stays readable.
+        if hasattr(self, "writer"):
+            self.writer.close()
+        for taps in getattr(self, "all_taps", ()):
+            taps.destroy()
         super().destroy_node()
 
 

@@ -6,6 +6,7 @@ and QoS; a type not installed here is skipped with a warning, as `ros2 bag play`
 does. Before playing it waits (at most `wait_for_subscribers`) for subscribers on every
 replayed topic; after the last message it waits (bounded) until reliable subscribers
 have acknowledged everything, so a replay that ends is a replay that was delivered.
+Topics go out relative to the node's namespace (the bag's names in the root namespace).
 
 Parameters: bag (path), rate, loop, topics, start_offset, playback_duration,
 clock (Hz of /clock, 0 = none), remap ("OLD:=NEW" strings), wait_for_subscribers [s].
@@ -125,7 +126,9 @@ class ReplayNode(Node):
         if reason is not None:
             self.get_logger().warning(f"skipping {name}: {reason}")
             return None
-        return self.create_publisher(cls, target, recorded_qos(info.qos_profiles()))
+        # Relative to the node's namespace, as the rig's nodes subscribe: replayed under
+        # `-r __ns:=/rig1`, /rig/encoder goes out as /rig1/rig/encoder.
+        return self.create_publisher(cls, target.lstrip("/"), recorded_qos(info.qos_profiles()))
 
     def _strings(self, name: str, description: str) -> tuple[str, ...]:
         try:

@@ -28,13 +28,16 @@ from typing import IO
 
 import yaml
 
+from gear_whine_ros.config import qualified_name
 from gear_whine_ros.errors import GraphError, InputFileError, ParameterError
 from gear_whine_ros.graph import (
     GraphSetup,
     Process,
+    check_namespace,
     load_graph_parameters,
     parameter_files,
     processes,
+    ros_arguments,
     validate,
 )
 
@@ -74,11 +77,13 @@ class RigRun:
 
 def _overrides(out: Path, mode: str, duration: float, rate: float | None,
                foxglove: int | None = None, transport: str | None = None,
-               block_size: int | None = None) -> dict:
+               block_size: int | None = None, namespace: str = "/") -> dict:
     plant = {"mode": mode, "duration": float(duration),
              "summary_file": str((out / "plant_summary.json").resolve())}
+    # The FxLMS is a managed node: brought to active at start (a CAN drive enabled).
     sections = {"plant_node": plant,
-                "recorder_node": {"output": str((out / "bag").resolve())}}
+                "recorder_node": {"output": str((out / "bag").resolve())},
+                "fxlms_node": {"autostart": True}}
     if foxglove is not None:
         sections["foxglove_node"] = {"port": int(foxglove)}
     shared = {"sensor_rate": None if rate is None else float(rate), "transport": transport,
@@ -87,7 +92,9 @@ def _overrides(out: Path, mode: str, duration: float, rate: float | None,
         if value is not None:
             for name in ("plant_node", "pid_node", "fxlms_node", "recorder_node"):
                 sections.setdefault(name, {})[key] = value
-    return {name: {"ros__parameters": values} for name, values in sections.items()}
+    # Fully qualified: rcl applies a section named plant_node to /plant_node only.
+    return {qualified_name(namespace, name): {"ros__parameters": values}
+            for name, values in sections.items()}
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -110,8 +117,9 @@ def _pump(stream: IO[str], log: IO[str], prefix: str, echo: bool) -> None:
 
 
 def _start(spec: Process, files: list[Path], env: dict[str, str], logs: Path,
-           echo: bool) -> NodeProcess:
-    cmd = [sys.executable, "-m", spec.module, *spec.arguments, "--ros-args"]
+           echo: bool, namespace: str = "/") -> NodeProcess:
+    cmd = [sys.executable, "-m", spec.module, *spec.arguments, "--ros-args",
+           *ros_arguments(namespace)]
     for path in files:
         cmd += ["--params-file", str(path)]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -165,7 +173,8 @@ def _environment(domain_id: int | None) -> dict[str, str]:
 def prepare(controller: str, duration: float, out: Path, mode: str = "lockstep",
             rate: float | None = None, params: Path | None = None,
             foxglove: int | None = None, transport: str | None = None,
-            block_size: int | None = None) -> tuple[list[Path], GraphSetup]:
+            block_size: int | None = None,
+            namespace: str = "/") -> tuple[list[Path], GraphSetup]:
     """Check everything and write overrides.yaml; nothing is started yet.
 
     foxglove: the live view's port (None: no live view); one in use is refused here,
@@ -177,6 +186,7 @@ def prepare(controller: str, duration: float, out: Path, mode: str = "lockstep",
         check_port_free(foxglove)
     if not duration > 0:
         raise ParameterError(f"--duration {duration!r} must be > 0 s")
+    check_namespace(namespace)
     out = Path(out)
     if out.exists():
         raise InputFileError(f"--out {out}: exists already (a run is never overwritten)")
@@ -185,7 +195,8 @@ def prepare(controller: str, duration: float, out: Path, mode: str = "lockstep",
     files = list(parameter_files(controller))
     if params is not None:
         files.append(Path(params))
-    overrides = _overrides(out, mode, duration, rate, foxglove, transport, block_size)
+    overrides = _overrides(out, mode, duration, rate, foxglove, transport, block_size,
+                           namespace)
     out.mkdir()
     (out / "logs").mkdir()
     override_file = out / "overrides.yaml"
@@ -193,7 +204,7 @@ def prepare(controller: str, duration: float, out: Path, mode: str = "lockstep",
                              + yaml.safe_dump(overrides, sort_keys=False))
     files.append(override_file)
     try:
-        setup = validate(controller, load_graph_parameters(tuple(files)))
+        setup = validate(controller, load_graph_parameters(tuple(files), namespace))
     except Exception:
         for path in (override_file, out / "logs"):
             path.unlink() if path.is_file() else path.rmdir()
@@ -206,16 +217,18 @@ def run_rig(controller: str, duration: float, out: Path, mode: str = "lockstep",
             rate: float | None = None, params: Path | None = None,
             domain_id: int | None = None, echo: bool = True,
             foxglove: int | None = None, transport: str | None = None,
-            block_size: int | None = None, compose: bool = False) -> RigRun:
+            block_size: int | None = None, compose: bool = False,
+            namespace: str = "/") -> RigRun:
     """Start the graph, wait for the plant to finish, stop the rest; see the module doc.
 
     foxglove: a port to run the live view (foxglove_node) on as well; None: without.
     transport, block_size: None keeps the parameter files' (transport.py).
     compose: the plant and its controllers in one process (rig_container).
+    namespace: every node's (and so every topic's) ROS 2 namespace; "/" is the root.
     """
     out = Path(out)
     files, setup = prepare(controller, duration, out, mode, rate, params, foxglove,
-                           transport, block_size)
+                           transport, block_size, namespace)
     env = _environment(domain_id)
     run = RigRun(out, controller, setup)
     slowest = SLOWEST_LOCKSTEP if mode == "lockstep" else 0.5
@@ -224,7 +237,7 @@ def run_rig(controller: str, duration: float, out: Path, mode: str = "lockstep",
     start = time.monotonic()
     try:
         for spec in processes(controller, foxglove=foxglove is not None, compose=compose):
-            started.append(_start(spec, files, env, out / "logs", echo))
+            started.append(_start(spec, files, env, out / "logs", echo, namespace))
         plant = started[-1]
         while plant.process.poll() is None:
             early = [n for n in started[:-1] if n.process.poll() is not None]

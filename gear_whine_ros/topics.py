@@ -54,7 +54,8 @@ class TopicSpec:
     Attributes
     ----------
     name : str
-        Fully qualified topic name.
+        The topic's name in the root namespace, as a recording holds it (the bag
+        contract). Nodes use `relative`, so a namespace moves the whole graph.
     msgtype : str
         ROS 2 message type, ``package/msg/Name``.
     frame_id : str | None
@@ -73,6 +74,13 @@ class TopicSpec:
     content: str
     qos: TopicQos = TICK_QOS
     per_tick: bool = True
+
+    @property
+    def relative(self) -> str:
+        """The name a node publishes and subscribes: relative, so that the node's
+        namespace prefixes it (`-r __ns:=/rig1` gives /rig1/rig/encoder; the root
+        namespace gives `name`)."""
+        return self.name.lstrip("/")
 
 
 # Joints of /rig/encoder, in this order [drive motor, gear, pinion, load machine].
@@ -306,7 +314,19 @@ RECORDER_PROGRESS = TopicSpec(
     qos=TopicQos(reliability="reliable", history="keep_last", depth=10),
     per_tick=False,
 )
-GRAPH_TOPICS: tuple[TopicSpec, ...] = (RIG_TIMING, RECORDER_PROGRESS)
+# diagnostic_updater's topic, relative like the rest (the root namespace: /diagnostics).
+DIAGNOSTICS = TopicSpec(
+    "/diagnostics",
+    "diagnostic_msgs/msg/DiagnosticArray",
+    "",
+    "once per second of wall time from each node: status name 'node: check', level "
+    "OK/WARN/ERROR, a message and key values (health.py; recorded in the bag)",
+    qos=TopicQos(reliability="reliable", history="keep_last", depth=10),
+    per_tick=False,
+)
+GRAPH_TOPICS: tuple[TopicSpec, ...] = (RIG_TIMING, RECORDER_PROGRESS, DIAGNOSTICS)
+# What the Foxglove live view forwards: the recorded data and the nodes' health.
+LIVE_TOPICS: tuple[TopicSpec, ...] = (*TOPICS, DIAGNOSTICS)
 
 
 # How samples and commands travel between the plant and its controllers (transport.py

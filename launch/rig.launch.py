@@ -14,19 +14,31 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from gear_whine_ros.graph import FOXGLOVE, PLANT, RECORDER, parameter_files, processes
+from gear_whine_ros.config import qualified_name
+from gear_whine_ros.graph import (
+    CLOCK_REMAP,
+    FOXGLOVE,
+    FXLMS,
+    PLANT,
+    RECORDER,
+    check_namespace,
+    parameter_files,
+    processes,
+)
 from launch import LaunchDescription
 
 
 def _graph(context):
     controller = LaunchConfiguration("controller").perform(context)
     out = Path(LaunchConfiguration("out").perform(context)).resolve()
+    namespace = check_namespace(LaunchConfiguration("namespace").perform(context) or "/")
     config = Path(get_package_share_directory("gear_whine_ros")) / "config"
     files = [str(p) for p in parameter_files(controller, config)]
     overrides = {
         PLANT.name: {"mode": LaunchConfiguration("mode").perform(context),
                        "duration": float(LaunchConfiguration("duration").perform(context))},
         RECORDER.name: {"output": str(out / "bag")},
+        FXLMS.name: {"autostart": True},  # a managed node: to active at start
     }
     port = LaunchConfiguration("foxglove").perform(context)
     if port:
@@ -44,8 +56,12 @@ def _graph(context):
         names = {spec.name: overrides.get(spec.name, {}) for spec in proc.members}
         merged = {k: v for values in names.values() for k, v in values.items()} | shared
         single = len(proc.members) == 1
+        # The same --ros-args as graph.ros_arguments: the namespace, and /clock in it.
+        moved = namespace != "/"
         node = Node(package="gear_whine_ros", executable=proc.name,
                     name=proc.name if single else None, arguments=list(proc.arguments),
+                    namespace=namespace if moved else None,
+                    remappings=[CLOCK_REMAP] if moved else None,
                     output="screen", parameters=[*files, merged])
         launched.append(node)
         if PLANT in proc.members:
@@ -53,7 +69,7 @@ def _graph(context):
             # the rest with SIGINT, the recorder finalising its bag, as gear-whine rig does.
             launched.append(RegisterEventHandler(OnProcessExit(
                 target_action=node, on_exit=[EmitEvent(event=Shutdown(
-                    reason="plant_node ended"))])))
+                    reason=f"{qualified_name(namespace, PLANT.name)} ended"))])))
     return launched
 
 
@@ -71,6 +87,9 @@ def generate_launch_description():
                               description="blocks or samples (empty: rig.yaml's)"),
         DeclareLaunchArgument("block_size", default_value="",
                               description="samples per block (empty: rig.yaml's)"),
+        DeclareLaunchArgument("namespace", default_value="/",
+                              description="ROS 2 namespace of every node and topic, "
+                                          "e.g. /rig1"),
         DeclareLaunchArgument("compose", default_value="false",
                               description="true: the plant and its controllers in one "
                                           "process (rig_container)"),

@@ -1,9 +1,35 @@
 #!/usr/bin/env bash
-# Set up the venv (pinned) and run the whole check: ruff, then the test suite.
+# Set up the venvs (pinned) and run the whole check: ruff, the test suite on ROS 2 Kilted
+# (.venv, requirements.txt), then the ROS tests that depend on the distribution
+# (pytest -m jazzy, tests/conftest.py) on ROS 2 Jazzy, the LTS (.venv-jazzy,
+# requirements-jazzy.txt). Extra arguments go to both pytest runs.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+jazzy_venv="$root/.venv-jazzy"
+# Its own process: set -e holds there (it does not inside a command tested with ||).
+GEAR_WHINE_VENV="$jazzy_venv" GEAR_WHINE_REQUIREMENTS="$root/requirements-jazzy.txt" \
+  bash "$root/scripts/venv.sh"
 # shellcheck source=scripts/venv.sh
 source "$root/scripts/venv.sh"
 cd "$root"
 ruff check .
-python -m pytest "$@"
+
+echo "== Kilted: pytest $* ($GEAR_WHINE_VENV) =="
+kilted=0
+python -m pytest "$@" || kilted=$?
+
+echo "== Jazzy: the distribution's ROS tests, pytest -m jazzy $* ($jazzy_venv) =="
+jazzy=0
+# The Jazzy venv first on PATH too: the tests start nodes with sys.executable, the colcon
+# layout test runs shell commands.
+PATH="$jazzy_venv/bin:$PATH" GEAR_WHINE_VENV="$jazzy_venv" \
+  "$jazzy_venv/bin/python" -m pytest -m jazzy "$@" || jazzy=$?
+# Exit 5 is pytest's "no test selected": expected when the extra arguments pick no ROS
+# test (scripts/test.sh -k convergence), a failure when the whole suite ran.
+if [ "$jazzy" -eq 5 ] && [ "$#" -gt 0 ]; then
+  echo "== Jazzy: none of the selected tests is a ROS test =="
+  jazzy=0
+fi
+
+echo "== Kilted: pytest exit code $kilted; Jazzy: pytest exit code $jazzy =="
+[ "$kilted" -eq 0 ] && [ "$jazzy" -eq 0 ]

@@ -96,7 +96,7 @@ def test_output_exists(tmp_path: Path) -> None:
 
 def test_malformed_yaml(tmp_path: Path) -> None:
     config = tmp_path / "broken.yaml"
-    config.write_text("plant_node:\n  ros__parameters: [1, 2\n")
+    config.write_text("plant_node:\n  ros__parameters:\n    kp: [1, 2\n")
     result = gear_whine("simulate", "--duration", "0.01", "--config", str(config), cwd=tmp_path)
     assert_user_error(result, str(config), "not valid YAML")
 
@@ -111,7 +111,8 @@ def test_unknown_node_section(tmp_path: Path) -> None:
     config = tmp_path / "nodes.yaml"
     config.write_text("fxlms_nod:\n  ros__parameters:\n    mu: 0.1\n")
     result = gear_whine("simulate", "--duration", "0.01", "--config", str(config), cwd=tmp_path)
-    assert_user_error(result, "unknown node section 'fxlms_nod'", "plant_node", "pid_node")
+    assert_user_error(result, "section 'fxlms_nod' applies to none of the nodes", "/plant_node",
+                      "/pid_node")
 
 
 def test_unknown_pid_key(tmp_path: Path) -> None:

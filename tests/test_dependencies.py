@@ -20,6 +20,7 @@ ROSDEP_KEYS = {
     "can": "python3-can",
     "canopen": "canopen-pip",
     "cantools": "python3-cantools-pip",
+    "diagnostic_msgs": "diagnostic_msgs",
     "geometry_msgs": "geometry_msgs",
     "launch": "launch",
     "launch_ros": "launch_ros",
@@ -33,6 +34,7 @@ ROSDEP_KEYS = {
     "scipy": "python3-scipy",
     "sensor_msgs": "sensor_msgs",
     "std_msgs": "std_msgs",
+    "std_srvs": "std_srvs",
     "yaml": "python3-yaml",
 }
 # No rosdep key exists (rosdistro, checked 2026-08): pinned in requirements.txt, by

@@ -18,7 +18,7 @@ from gear_whine_ros.foxglove_bridge import (
     check_port_free,
     header_stamp,
 )
-from gear_whine_ros.topics import FXLMS_WEIGHTS, MESH, MESH_FIELDS, TOPICS
+from gear_whine_ros.topics import DIAGNOSTICS, FXLMS_WEIGHTS, LIVE_TOPICS, MESH, MESH_FIELDS
 from tests.foxglove_ws import FoxgloveClient
 
 TIMEOUT = 10.0  # [s] bound on every wait
@@ -27,6 +27,14 @@ WEIGHT_FIELDS = ("w_cos_1", "w_sin_1", "w_cos_2", "w_sin_2", "w_cos_3", "w_sin_3
 
 def _payload(spec, stamp_ns: int, value: float) -> bytes:
     """A rig message as the nodes serialize it: the bag template, stamp and a value set."""
+    if spec is DIAGNOSTICS:  # a node's health: one status, the value in its message
+        t = TYPESTORE.types
+        status = t["diagnostic_msgs/msg/DiagnosticStatus"](2, "plant_node: commands",
+                                                           f"{value}", "", [])
+        header = t["std_msgs/msg/Header"](
+            t["builtin_interfaces/msg/Time"](*divmod(stamp_ns, 1_000_000_000)), "")
+        message = t[spec.msgtype](header, [status])
+        return bytes(TYPESTORE.serialize_cdr(message, spec.msgtype))
     fields = MESH_FIELDS if spec is MESH else WEIGHT_FIELDS if spec is FXLMS_WEIGHTS else ()
     template = topic_template(spec, fields)
     data = bytearray(template.data)
@@ -81,8 +89,8 @@ def test_client_sees_every_rig_topic_as_cdr_with_its_ros2msg_definition(bridge) 
         advertise = client.json()
         assert advertise["op"] == "advertise"
         channels = {c["topic"]: c for c in advertise["channels"]}
-        assert set(channels) == {spec.name for spec in TOPICS}
-        for spec in TOPICS:
+        assert set(channels) == {spec.name for spec in LIVE_TOPICS}
+        for spec in LIVE_TOPICS:
             c = channels[spec.name]
             assert (c["encoding"], c["schemaEncoding"], c["schemaName"]) == (
                 "cdr", "ros2msg", spec.msgtype)
@@ -101,13 +109,13 @@ def test_forwarded_payloads_and_log_times_are_what_was_published(bridge) -> None
         _wait_subscribed(bridge)
         stamp = 1_234_567_890_123  # 1234.567890123 s of simulation time
         sent = {}
-        for i, spec in enumerate(TOPICS):
+        for i, spec in enumerate(LIVE_TOPICS):
             sent[spec.name] = _payload(spec, stamp + 100 * i, 0.5 + i)
             assert bridge.forward(spec.name, sent[spec.name])
         # A headerless message with an explicit log time (the node's choice).
         late = _payload(MESH, 0, -7.25)
         assert bridge.forward(MESH.name, late, log_time=stamp + 5000)
-        messages, times = client.message_data(len(TOPICS) + 1)
+        messages, times = client.message_data(len(LIVE_TOPICS) + 1)
         if max(times, default=0) < stamp + 5000:  # time frames may trail the data frames
             times += client.wait_time(stamp + 5000)
     finally:
@@ -116,7 +124,7 @@ def test_forwarded_payloads_and_log_times_are_what_was_published(bridge) -> None
     # Stamped topics: their header.stamp. Headerless ones: the newest stamp so far.
     newest = stamp
     expected = []
-    for i, spec in enumerate(TOPICS):
+    for i, spec in enumerate(LIVE_TOPICS):
         if spec.frame_id is not None:
             newest = stamp + 100 * i
         expected.append((spec.name, newest, sent[spec.name]))
@@ -128,7 +136,7 @@ def test_forwarded_payloads_and_log_times_are_what_was_published(bridge) -> None
 
 
 def test_unreadable_messages_are_dropped_and_unknown_topics_refused(bridge) -> None:
-    stamped = next(spec for spec in TOPICS if spec.frame_id is not None)
+    stamped = next(spec for spec in LIVE_TOPICS if spec.frame_id is not None)
     assert not bridge.forward(stamped.name, b"\x00\x01\x00\x00\x01")  # too short for a stamp
     assert not bridge.forward(MESH.name, _payload(MESH, 0, 1.0), log_time=-1)
     assert bridge.forwarded[stamped.name] == 0

@@ -31,7 +31,7 @@ def test_graph_knows_the_nodes_parameters() -> None:
 def test_rig_writes_the_port_into_the_overrides(tmp_path: Path) -> None:
     files, _ = prepare("B", 1.0, tmp_path / "run", foxglove=0)
     overrides = yaml.safe_load((tmp_path / "run" / "overrides.yaml").read_text())
-    assert overrides["foxglove_node"] == {"ros__parameters": {"port": 0}}
+    assert overrides["/foxglove_node"] == {"ros__parameters": {"port": 0}}
     assert load_graph_parameters(tuple(files))["foxglove_node"]["port"] == 0
 
 

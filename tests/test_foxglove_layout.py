@@ -11,7 +11,14 @@ import pytest
 
 from gear_whine_ros.bag.rig_bag import TYPESTORE, topic_template
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
-from gear_whine_ros.topics import FXLMS_WEIGHTS, MESH, MESH_FIELDS, TOPICS_BY_NAME
+from gear_whine_ros.topics import (
+    DIAGNOSTICS,
+    FXLMS_WEIGHTS,
+    LIVE_TOPICS,
+    MESH,
+    MESH_FIELDS,
+    TOPICS_BY_NAME,
+)
 
 LAYOUT = Path(__file__).resolve().parents[1] / "config" / "foxglove_layout.json"
 # The weights' columns at the default orders (what fxlms_node labels /fxlms/weights with).
@@ -57,8 +64,15 @@ def test_layout_is_a_foxglove_layout_whose_tree_holds_exactly_its_panels() -> No
     assert set(layout) >= {"configById", "layout", "globalVariables", "userNodes"}
     leaves = _leaves(layout["layout"])
     assert sorted(leaves) == sorted(layout["configById"])
-    assert all(panel.startswith("Plot!") for panel in leaves)
+    assert all(panel.startswith(("Plot!", "DiagnosticSummary!")) for panel in leaves)
     assert all(config["foxglovePanelTitle"] for config in layout["configById"].values())
+
+
+def test_layout_shows_the_nodes_health_from_the_diagnostics_topic() -> None:
+    panels = {k: v for k, v in _layout()["configById"].items()
+              if k.startswith("DiagnosticSummary!")}
+    assert [p["topicToRender"] for p in panels.values()] == [DIAGNOSTICS.name]
+    assert DIAGNOSTICS in LIVE_TOPICS  # the live view forwards it
 
 
 def test_layout_plots_the_key_quantities() -> None:

@@ -27,12 +27,14 @@ def describe(bag: Bag) -> str:
     start = int(bag.time_ns.min()) if len(bag.time_ns) else 0
     end = int(bag.time_ns.max()) if len(bag.time_ns) else 0
     width = max((len(t) for t in bag.topics), default=0)
+    refusals = [f"{f.path.name}: {f.refusal}" for f in bag.files if f.refusal]
     if bag.finished and not bag.problems:
         state = "complete"
     else:
+        way_out = (f"`bag repair` cannot repair it: {'; '.join(refusals)}" if refusals
+                   else f"`gear-whine bag repair {bag.path}`")
         state = ("NOT INTACT (unfinished or damaged): "
-                 + "; ".join(bag.problems or ["no metadata.yaml"])
-                 + f" (`gear-whine bag repair {bag.path}`)")
+                 + "; ".join(bag.problems or ["no metadata.yaml"]) + f" ({way_out})")
     lines = [
         f"Files:             {', '.join(f.path.name for f in bag.files)}",
         f"Bag size:          {_size(sum(f.size for f in bag.files))}",

@@ -20,6 +20,9 @@ from gear_whine_ros.bag.mcap_reader import McapFile, read_mcap
 from gear_whine_ros.errors import InputFileError
 
 METADATA = "metadata.yaml"
+# libyaml's loader where PyYAML has it: the pure-Python one takes ~70 ms for a rig bag's
+# metadata.yaml, longer than reading the file it describes.
+YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 @dataclass(frozen=True)
@@ -33,7 +36,7 @@ class TopicInfo:
     def qos_profiles(self) -> list[dict]:
         """The recorded publishers' QoS profiles (mappings); [] if none or unreadable."""
         try:
-            profiles = yaml.safe_load(self.offered_qos) if self.offered_qos else []
+            profiles = yaml.load(self.offered_qos, Loader=YAML_LOADER) if self.offered_qos else []
         except yaml.YAMLError:
             return []
         return [p for p in profiles if isinstance(p, dict)] if isinstance(profiles, list) else []
@@ -78,7 +81,7 @@ def natural_order(path: Path) -> list:
 
 def _load_metadata(path: Path) -> dict:
     try:
-        info = yaml.safe_load(path.read_text(encoding="utf-8"))
+        info = yaml.load(path.read_text(encoding="utf-8"), Loader=YAML_LOADER)
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         reason = " ".join(str(exc).split())
         raise InputFileError(f"{path}: not a readable rosbag2 metadata file ({reason})") from None

@@ -18,9 +18,15 @@ against the MCAP specification (mcap.dev/spec):
 
 `strict=True` raises `InputFileError` at the first problem. `strict=False` (salvage)
 records each problem in `McapFile.problems` and goes on where it can: a damaged chunk
-(its framing intact) is skipped and the next record read; a record cut off or a
-length past the file ends the reading. `McapFile.items` lists the good top-level
-records in file order, what `bag repair` rebuilds a file from.
+(its framing intact) is skipped and the next record read; after a record cut off or a
+length past the file (the framing lost), reading goes on at the next record that reads
+as a compressed chunk (its exact size and CRC tell a real one), leaving out what was
+read since the last good chunk (it may have been read out of frame), and ends where
+there is none. `McapFile.items` lists the good chunks and message records in file
+order, what `bag repair` rebuilds a file from. Of a damaged or unfinished file,
+salvage keeps only the schemas and channels that a CRC or a second copy confirms
+(`definitions.settle`), and `McapFile.refusal` says why a repair cannot trust what
+was read, where that is so.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gear_whine_ros.bag.definitions import Channel, Copy, Schema, conflicting, settle
 from gear_whine_ros.errors import InputFileError
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -56,23 +63,6 @@ class McapError(Exception):
         self.offset = offset
 
 
-@dataclass(frozen=True)
-class Schema:
-    id: int
-    name: str  # the message type, e.g. sensor_msgs/msg/Imu
-    encoding: str  # ros2msg, ros2idl, ...
-    data: bytes  # the message definition
-
-
-@dataclass(frozen=True)
-class Channel:
-    id: int
-    schema_id: int
-    topic: str
-    message_encoding: str  # cdr for ROS 2
-    metadata: dict[str, str]
-
-
 @dataclass
 class ChunkInfo:
     """A complete, intact chunk: where it is and which messages it holds."""
@@ -88,8 +78,8 @@ class ChunkInfo:
 
 @dataclass(frozen=True)
 class Item:
-    """A good top-level record of the data section: a chunk, or a loose schema, channel
-    or message record (bytes start..end of the file)."""
+    """A good top-level record of the data section: a chunk, or a message record outside
+    chunks (bytes start..end of the file)."""
 
     start: int
     end: int
@@ -116,10 +106,35 @@ class McapFile:
     cut_off: int = 0  # bytes at the end that could not be read as records (salvage)
     size: int = 0
     header_end: int = 0  # the magic and the header record end here
+    copies: list[Copy] = field(default_factory=list)  # salvage: every schema, channel read
+    # The data-section and summary CRCs matched (True) or not (False); None: the writer
+    # computed none, or the file ends before it.
+    data_crc: bool | None = None
+    summary_crc: bool | None = None
+    refusal: str | None = None  # salvage: why a repair cannot trust what was read
 
     @property
     def problem(self) -> str | None:
         return "; ".join(self.problems) if self.problems else None
+
+    def refuse(self, reason: str) -> None:
+        """Note why what was read cannot be trusted (the first reason is kept)."""
+        if self.refusal is None:
+            self.refusal = reason
+
+    def drop_chunk(self, start: int) -> None:
+        """Leave out the chunk at byte `start` and its messages."""
+        chunk = next((c for c in self.chunks if c.start == start), None)
+        if chunk is None:
+            return
+        n = chunk.last - chunk.first
+        for kept in (self.channel_ids, self.log_times, self.offsets, self.data):
+            del kept[chunk.first : chunk.last]
+        self.chunks.remove(chunk)
+        self.items = [item for item in self.items if item.chunk is not chunk]
+        for later in self.chunks:
+            if later.first >= chunk.last:
+                later.first, later.last = later.first - n, later.last - n
 
     def msgtype(self, channel_id: int) -> str:
         channel = self.channels[channel_id]
@@ -177,6 +192,23 @@ class _Cursor:
         return out
 
 
+# A chunk record: opcode, length, start and end time, uncompressed size and CRC, then the
+# compression's length-prefixed name (37 bytes in).
+_CHUNK_NAMES = (b"\x04\x00\x00\x00zstd", b"\x03\x00\x00\x00lz4")
+
+
+def _next_chunk(buf: bytes, after: int) -> int | None:
+    """The first offset past `after` where a record of a compressed chunk could start."""
+    found = []
+    for name in _CHUNK_NAMES:
+        at = buf.find(name, after + 1 + 37)
+        while at >= 0 and buf[at - 37] != OP_CHUNK:
+            at = buf.find(name, at + 1)
+        if at >= 0:
+            found.append(at - 37)
+    return min(found, default=None)
+
+
 def decompress(compression: str, data: bytes, size: int, offset: int) -> bytes:
     """A chunk's records; never more than `size` + 1 bytes are produced."""
     if size > CHUNK_LIMIT:
@@ -218,6 +250,11 @@ class _Parser:
         self.chunk_indexes: list[tuple] = []  # (offset, the chunk index's fields)
         self.summary_offsets: list[tuple[int, int, int, int]] = []  # (offset, group, start, len)
         self.indexed: tuple | None = None  # the chunk whose indexes are being checked
+        self.place = "data"  # where the schemas and channels being read are
+        self.chunk_at, self.chunk_checked = 0, False  # the chunk being read, its CRC matched
+        # Salvage: where the last good chunk ends (and how much was read up to there),
+        # and where reading last went on after the framing was lost.
+        self.anchor, self.anchor_read, self.resumed = 0, (0, 0, 0), 0
 
     def problem(self, exc: McapError) -> None:
         """Strict: the error. Salvage: note it and go on."""
@@ -226,23 +263,31 @@ class _Parser:
         self.out.problems.append(str(exc))
 
     # ------------------------------------------------------------------ definitions
+    def define(self, table: dict, record: Schema | Channel, offset: int) -> None:
+        """Strict: one definition per id. Salvage: note every copy (which to believe is
+        `definitions.settle`'s question) and read on with the first."""
+        known = table.setdefault(record.id, record)
+        if not self.strict:
+            at, checked = (self.chunk_at, self.chunk_checked) if self.place == "chunk" else (
+                offset, False)
+            self.out.copies.append(Copy(record, at, self.place, checked))
+        elif known != record:
+            kind = "schema" if isinstance(record, Schema) else "channel"
+            raise McapError(offset, f"{kind} {record.id} is defined twice, differently")
+
     def schema(self, c: _Cursor, offset: int) -> None:
         sid, name, encoding = c.u16(), c.string(), c.string()
         schema = Schema(sid, name, encoding, c.take(c.u32()))
         if sid == 0:
             raise McapError(offset, "schema id 0 is reserved")
-        known = self.out.schemas.setdefault(sid, schema)
-        if known != schema:
-            raise McapError(offset, f"schema {sid} is defined twice, differently")
+        self.define(self.out.schemas, schema, offset)
 
     def channel(self, c: _Cursor, offset: int) -> None:
         cid, sid, topic, encoding = c.u16(), c.u16(), c.string(), c.string()
         channel = Channel(cid, sid, topic, encoding, c.string_map())
         if sid and sid not in self.out.schemas:
-            raise McapError(offset, f"channel {cid} ({topic}) uses schema {sid}, not defined")
-        known = self.out.channels.setdefault(cid, channel)
-        if known != channel:
-            raise McapError(offset, f"channel {cid} is defined twice, differently")
+            raise McapError(offset, f"channel {cid} ({topic!r}) uses schema {sid}, not defined")
+        self.define(self.out.channels, channel, offset)
         self.counts.setdefault(cid, 0)
 
     # ------------------------------------------------------------------ data
@@ -287,13 +332,17 @@ class _Parser:
         if crc and zlib.crc32(raw) != crc:
             raise McapError(offset, "chunk CRC does not match its data")
         out = self.out
-        before = len(out.data)
+        before, copies = len(out.data), len(out.copies)
+        self.place, self.chunk_at, self.chunk_checked = "chunk", offset, bool(crc)
         try:
             self.chunk_records(raw)
         except McapError as exc:  # offsets inside a chunk mean nothing on disk
             for kept in (out.channel_ids, out.log_times, out.offsets, out.data):
                 del kept[before:]
+            del out.copies[copies:]
             raise McapError(offset, f"inside a chunk: {exc}") from None
+        finally:
+            self.place = "data"
         return ChunkInfo(offset, c.end - offset, compression, len(data), size, before,
                          len(out.data))
 
@@ -318,19 +367,46 @@ class _Parser:
             raise McapError(offset, f"the message index of channel {cid} does not match "
                                     "its chunk")
 
+    def frame(self, pos: int) -> tuple[int, int]:
+        """The opcode of the record at `pos` and where it ends, if it lies in the file."""
+        if pos + 9 > len(self.buf):
+            raise McapError(pos, "a record is cut off in its header")
+        op, length = _RECORD.unpack_from(self.buf, pos)
+        if pos + 9 + length > len(self.buf):
+            raise McapError(pos, f"a record (opcode 0x{op:02x}) runs past the end of the file")
+        return op, pos + 9 + length
+
+    def resync(self, lost: McapError, first: McapError | None) -> int:
+        """Salvage, the framing lost: the next chunk after the last good one, if any (else
+        the first such error is raised). What was read since that chunk is left out."""
+        at = None if self.strict else _next_chunk(self.buf, max(self.anchor, self.resumed))
+        if at == lost.offset:  # the record that just failed
+            at = _next_chunk(self.buf, at)
+        if at is None:
+            raise first or lost
+        out, (messages, copies, items) = self.out, self.anchor_read
+        for kept in (out.channel_ids, out.log_times, out.offsets, out.data):
+            del kept[messages:]
+        del out.copies[copies:]
+        del out.items[items:]
+        out.problems.append(f"{lost}; reading went on at the chunk at byte {at}")
+        self.resumed = at
+        return at
+
     def data_section(self, pos: int) -> int:
         """Top-level records from `pos`; returns where the data-end record is (or EOF)."""
         buf, out = self.buf, self.out
         chunk: ChunkInfo | None = None  # the chunk the next message indexes belong to
+        first_loss: McapError | None = None
+        self.anchor = pos
         while pos < len(buf):
-            if pos + 9 > len(buf):
-                raise McapError(pos, "a record is cut off in its header")
-            op, length = _RECORD.unpack_from(buf, pos)
-            body, nxt = pos + 9, pos + 9 + length
-            if nxt > len(buf):
-                raise McapError(pos, f"a record (opcode 0x{op:02x}) runs past the end of the "
-                                     "file")
-            c = _Cursor(buf, body, nxt)
+            try:
+                op, nxt = self.frame(pos)
+            except McapError as exc:
+                pos, chunk = self.resync(exc, first_loss), None
+                first_loss = first_loss or exc
+                continue
+            c = _Cursor(buf, pos + 9, nxt)
             try:
                 if op == OP_CHUNK:
                     chunk = None
@@ -338,15 +414,17 @@ class _Parser:
                     out.chunks.append(info)
                     out.items.append(Item(pos, nxt, info))
                     chunk = info
+                    self.anchor = nxt
+                    self.anchor_read = (len(out.data), len(out.copies), len(out.items))
                 elif op == OP_MESSAGE_INDEX:
                     if chunk is not None:
                         self.message_index(c, pos, chunk)
-                elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
+                elif op in (OP_SCHEMA, OP_CHANNEL):
                     chunk = None
-                    if op == OP_MESSAGE:  # outside chunks (an unchunked writer)
-                        self.loose_message(c, pos, nxt)
-                    else:
-                        (self.schema if op == OP_SCHEMA else self.channel)(c, pos)
+                    (self.schema if op == OP_SCHEMA else self.channel)(c, pos)
+                elif op == OP_MESSAGE:  # outside chunks (an unchunked writer)
+                    chunk = None
+                    self.loose_message(c, pos, nxt)
                     out.items.append(Item(pos, nxt))
                 elif op == OP_DATA_END:
                     return pos
@@ -373,6 +451,7 @@ class _Parser:
     def summary(self, pos: int) -> None:
         buf = self.buf
         self.summary_start = pos
+        self.place = "summary"
         while True:
             if pos + 9 > len(buf):
                 raise McapError(pos, "the file ends inside its summary (no footer)")
@@ -410,6 +489,17 @@ class _Parser:
                 group, start, group_len = c.take(1)[0], c.u64(), c.u64()
                 self.summary_offsets.append((pos, group, start, group_len))
             pos = nxt
+
+    def summary_crc(self, start: int) -> bool | None:
+        """Whether the footer at the file's end has a summary CRC, for a summary at `start`,
+        that matches; told apart from the summary's records, which may be damaged."""
+        buf, footer = self.buf, len(self.buf) - 8 - 9 - 20
+        if footer < start or buf[footer:footer + 9] != _RECORD.pack(OP_FOOTER, 20):
+            return None
+        summary_start, _, crc = struct.unpack_from("<QQI", buf, footer + 9)
+        if not crc or summary_start != start:
+            return None
+        return zlib.crc32(buf[start : footer + 9 + 16]) == crc
 
     def footer(self, c: _Cursor, pos: int) -> None:
         summary_start, summary_offset_start, crc = c.u64(), c.u64(), c.u32()
@@ -485,8 +575,11 @@ class _Parser:
         _, length = _RECORD.unpack_from(buf, data_end)
         c = _Cursor(buf, data_end + 9, data_end + 9 + length)
         crc = c.u32_or_zero()
-        if crc and zlib.crc32(buf[:data_end]) != crc:
+        if crc:
+            out.data_crc = zlib.crc32(buf[:data_end]) == crc
+        if out.data_crc is False:
             self.problem(McapError(data_end, "data section CRC does not match"))
+        out.summary_crc = self.summary_crc(c.end)
         self.summary(c.end)
         self.check_summary()
         out.finished = not out.problems
@@ -510,13 +603,34 @@ def read_mcap(path: str | Path, strict: bool = True) -> McapFile:
     except OSError as exc:
         raise InputFileError(f"cannot read {path}: {exc.strerror or exc}") from None
     parser = _Parser(path, buf, strict)
+    out = parser.out
     try:
         parser.parse()
     except McapError as exc:
         if strict:
-            kept = len(parser.out.data)
+            kept = len(out.data)
             hint = f"; `gear-whine bag repair` recovers what is intact ({kept} messages before it)"
             raise InputFileError(f"cannot read bag file {path}: {exc}{hint if kept else ''}") \
                 from None
-        parser.out.problems.append(str(exc))
-    return parser.out
+        out.problems.append(str(exc))
+    if not strict:
+        if out.finished and (conflict := conflicting(out.copies)):
+            out.problems.append(conflict)  # what the strict reading refuses
+            out.finished = False
+        if not out.finished:
+            settle(out)
+            _trust_the_rest(out)
+    return out
+
+
+def _trust_the_rest(m: McapFile) -> None:
+    """Refuse what no CRC and no copy checks outside chunks: message records there (a
+    damaged one reads like any other) and the header's profile."""
+    if m.data_crc is True:
+        return  # the data-section CRC covers all of it
+    loose = sum(1 for item in m.items if item.chunk is None)
+    if loose:
+        m.refuse(f"{loose} messages lie outside chunks, where no CRC covers them (the "
+                 "data section's is missing or wrong): a damaged one cannot be told apart")
+    if m.header_end and m.profile != "ros2":
+        m.refuse(f"the header's profile {m.profile!r} is not ros2, and no CRC covers it")

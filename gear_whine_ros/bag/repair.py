@@ -4,14 +4,19 @@
 The recorder hands every closed chunk to the OS at once, so a killed recorder leaves a
 file that is complete up to its last chunk but has no summary, footer or
 `metadata.yaml`. Repair rebuilds each such file from its good records (mcap_reader's
-salvage reading): the header, every intact chunk and every loose schema, channel or
-message record, copied byte for byte (no message is re-encoded); a damaged chunk is
-left out and said so. The message indexes are written anew from the chunks' own
-messages (an index cut off or damaged would mislead a reader that goes by it), then
-a data-end record and a summary (schemas, channels, chunk indexes, statistics,
-summary offsets, footer), all with CRCs. `metadata.yaml` is written anew when it is
-missing, unreadable or does not describe the files. Nothing is deleted: each file
-replaced is kept beside it as ``<name>.orig`` (``.orig.1``, ... if that exists).
+salvage reading): every intact chunk and every message record outside chunks, copied
+byte for byte (no message is re-encoded), after the schemas and channels that a CRC
+or a second copy confirms (`definitions`); a damaged chunk is left out and said so.
+A file whose kept messages depend on a record nothing can check is refused, so a
+repaired bag never has a topic, type or message the original did not have. The
+header is kept when the data-section CRC covers it; otherwise its profile must be
+ros2 and the repair names itself as the file's writer. The message indexes are
+written anew from the chunks' own messages (an index cut off or damaged would mislead
+a reader that goes by it), then a data-end record and a summary (schemas, channels,
+chunk indexes, statistics, summary offsets, footer), all with CRCs. `metadata.yaml`
+is written anew (`rosbag2_metadata`'s format) when it is missing, unreadable or does
+not describe the files. Nothing is deleted: each file replaced is kept beside it as
+``<name>.orig`` (``.orig.1``, ... if that exists).
 """
 
 from __future__ import annotations
@@ -26,15 +31,18 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from gear_whine_ros import __version__
+from gear_whine_ros.bag import rosbag2_metadata
 from gear_whine_ros.bag.bag_reader import (
     METADATA,
     bag_files,
     combine,
     natural_order,
-    read_bag,
 )
-from gear_whine_ros.bag.mcap_reader import MAGIC, McapFile, read_mcap
+from gear_whine_ros.bag.mcap_reader import MAGIC, Channel, McapFile, Schema, read_mcap
 from gear_whine_ros.errors import InputFileError
+
+LIBRARY = f"gear_whine_ros {__version__} bag repair"  # the header of a file rebuilt
 
 
 @dataclass(frozen=True)
@@ -80,16 +88,21 @@ def _message_indexes(m: McapFile, first: int, last: int, at: int) -> tuple[bytes
     return out.getvalue(), where
 
 
+def _schema(s: Schema) -> bytes:
+    return _record(0x03, struct.pack("<H", s.id) + _string(s.name) + _string(s.encoding)
+                   + _sized(s.data))
+
+
+def _channel(c: Channel) -> bytes:
+    return _record(0x04, struct.pack("<HH", c.id, c.schema_id) + _string(c.topic)
+                   + _string(c.message_encoding)
+                   + _sized(b"".join(_string(k) + _string(v) for k, v in c.metadata.items())))
+
+
 def _summary(m: McapFile, chunk_indexes: list[bytes], start: int) -> bytes:
     """Summary section + footer + magic for a data section ending at `start`."""
-    schemas = b"".join(_record(0x03, struct.pack("<H", s.id) + _string(s.name)
-                               + _string(s.encoding) + _sized(s.data))
-                       for s in m.schemas.values())
-    channels = b"".join(_record(0x04, struct.pack("<HH", c.id, c.schema_id) + _string(c.topic)
-                                + _string(c.message_encoding)
-                                + _sized(b"".join(_string(k) + _string(v)
-                                                  for k, v in c.metadata.items())))
-                        for c in m.channels.values())
+    schemas = b"".join(map(_schema, m.schemas.values()))
+    channels = b"".join(map(_channel, m.channels.values()))
     counts = dict.fromkeys(m.channels, 0)
     for cid in m.channel_ids:
         counts[cid] += 1
@@ -112,8 +125,11 @@ def _summary(m: McapFile, chunk_indexes: list[bytes], start: int) -> bytes:
 
 def rebuild(buf: bytes, m: McapFile) -> bytes:
     """A complete MCAP file of the good records of `buf` (as salvaged into `m`)."""
-    parts = [buf[: m.header_end]]
-    at = m.header_end
+    header = (buf[8 : m.header_end] if m.data_crc is True
+              else _record(0x01, _string(m.profile) + _string(LIBRARY)))
+    parts = [MAGIC, header, *map(_schema, m.schemas.values()),
+             *map(_channel, m.channels.values())]
+    at = sum(map(len, parts))
     chunk_indexes = []
     for item in m.items:
         parts.append(buf[item.start : item.end])
@@ -155,28 +171,29 @@ def _replace(path: Path, content: bytes) -> None:
     os.replace(fresh, path)
 
 
-def metadata_text(bag_dir: Path, files: list[Path]) -> str:
-    """A rosbag2 (version 9) metadata.yaml for MCAP files that read strictly."""
-    scans = [read_mcap(f) for f in files]
+def metadata_text(bag_dir: Path, scans: list[McapFile]) -> str:
+    """A rosbag2 metadata.yaml (`rosbag2_metadata`'s version) for MCAP files read
+    strictly."""
     topics = combine(bag_dir, scans, None).topics
     times = [t for m in scans for t in m.log_times]
     start, end = min(times, default=0), max(times, default=0)
-    entries = [{"path": f.name,
+    entries = [{"path": m.path.name,
                 "starting_time": {"nanoseconds_since_epoch": min(m.log_times, default=0)},
                 "duration": {"nanoseconds": max(m.log_times, default=0)
                              - min(m.log_times, default=0)},
-                "message_count": len(m.log_times)} for f, m in zip(files, scans, strict=True)]
+                "message_count": len(m.log_times)} for m in scans]
     info = {
-        "version": 9,
+        "version": rosbag2_metadata.VERSION,
         "storage_identifier": "mcap",
-        "relative_file_paths": [f.name for f in files],
+        "relative_file_paths": [m.path.name for m in scans],
         "duration": {"nanoseconds": end - start},
         "starting_time": {"nanoseconds_since_epoch": start},
         "message_count": len(times),
         "topics_with_message_count": [
             {"topic_metadata": {"name": t.name, "type": t.msgtype,
                                 "serialization_format": t.message_encoding,
-                                "offered_qos_profiles": t.qos_profiles(),
+                                "offered_qos_profiles": rosbag2_metadata.qos_text(
+                                    t.qos_profiles()),
                                 "type_description_hash": ""},
              "message_count": t.count}
             for t in topics.values()],
@@ -186,7 +203,8 @@ def metadata_text(bag_dir: Path, files: list[Path]) -> str:
         "custom_data": {"gear_whine_ros.repaired": "true"},
         "ros_distro": "",
     }
-    return yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False)
+    return yaml.dump({"rosbag2_bagfile_information": info}, Dumper=rosbag2_metadata.DUMPER,
+                     sort_keys=False)
 
 
 def _files(path: Path) -> list[Path]:
@@ -202,33 +220,45 @@ def _files(path: Path) -> list[Path]:
         return files
 
 
+def _described(path: Path, files: list[Path], scans: list[McapFile]) -> bool:
+    """Whether the bag's metadata.yaml is readable and describes these files."""
+    try:
+        listed, info = bag_files(path)
+        combine(path, scans, info)
+    except InputFileError:
+        return False
+    return listed == files
+
+
 def repair(path: str | Path) -> RepairResult:
     """Repair the bag at `path` (a rosbag2 directory, or one .mcap file) in place.
 
     Raises
     ------
     InputFileError
-        Not a bag, nothing recoverable (not even a channel), or not writable.
+        Not a bag, nothing recoverable (not even a channel), a record the kept messages
+        depend on that nothing can check, or not writable.
     """
     path = Path(path)
     files = _files(path)
     scans = {f: read_mcap(f, strict=False) for f in files}
     broken = {f: m for f, m in scans.items() if not m.finished}
     for f, m in broken.items():
-        if not m.channels:
-            raise InputFileError(f"{f}: nothing to recover ({m.problem})")
+        if not m.channels and not m.refusal:
+            raise InputFileError(f"{f}: nothing to recover ({(m.problems or ['empty'])[0]})")
+        if m.refusal:
+            raise InputFileError(f"{f}: not repaired: {m.refusal}")
     repaired = []
     try:
         for f, m in broken.items():
             _replace(f, rebuild(f.read_bytes(), m))
             repaired.append(f.name)
-        if path.is_dir():
-            try:
-                read_bag(path)  # metadata.yaml there, readable and describing the files
-            except InputFileError:
-                _replace(path / METADATA, metadata_text(path, files).encode("utf-8"))
-                repaired.append(METADATA)
+        # Strict: each rebuilt file must read as intact, from the disk.
+        intact = [read_mcap(f) if f in broken else scans[f] for f in files]
+        if path.is_dir() and not _described(path, files, intact):
+            _replace(path / METADATA, metadata_text(path, intact).encode("utf-8"))
+            repaired.append(METADATA)
+        bag = combine(path, intact, bag_files(path)[1])  # and metadata.yaml describe them
     except OSError as exc:
         raise InputFileError(f"cannot repair {path}: {exc.strerror or exc}") from None
-    bag = read_bag(path)  # strict: the repaired bag must read as intact
     return RepairResult(path, repaired, len(bag.data), [m.problem or "" for m in broken.values()])

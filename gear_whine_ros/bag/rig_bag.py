@@ -5,7 +5,8 @@ messages with numpy; MCAP message records (31-byte header + CDR) for all topics 
 a tick are laid out side by side in one row, so a slice of rows is already the byte
 stream of a chunk in time order. Only chunking and indexing touch Python per chunk,
 not per message. Everything else (schemas, channels, summary, statistics, the
-`rosbag2` metadata record and `metadata.yaml`) is rosbags' own `Writer`.
+`rosbag2` metadata record and `metadata.yaml`, in the format of `rosbag2_metadata`)
+is rosbags' own `Writer`.
 
 Reading takes the raw CDR bytes from `bag_reader` (which checks the file); when all messages
 of a topic share the first message's layout they are decoded at once with
@@ -20,7 +21,7 @@ import shutil
 import struct
 import zlib
 from collections import defaultdict
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from io import BytesIO
 from pathlib import Path
@@ -51,6 +52,7 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from gear_whine_ros import __version__
+from gear_whine_ros.bag import rosbag2_metadata
 from gear_whine_ros.bag.bag_reader import read_bag
 from gear_whine_ros.bag.mcap_reader import MESSAGE_HEADER
 from gear_whine_ros.errors import InputFileError
@@ -409,24 +411,45 @@ class _BulkMcapStorage(McapWriter):
 
     Schemas and channels go into the data section before any chunk (rosbags puts them
     in the first chunk), handed to the OS at once: a file whose first chunk is cut off
-    or damaged still says what its later chunks hold.
+    or damaged still says what its later chunks hold. Every chunk also opens with a
+    copy of all of them (and a chunk under way gets those added meanwhile): the
+    records outside chunks have no CRC of their own until the data-section CRC is
+    written at the end, so after a killed writer the chunks' CRC-checked copies are
+    what tells `bag repair` whether those records are intact.
     """
 
-    def add_msgtype(self, connection: Connection) -> None:
-        chunk_bio, self.chunk.bio = self.chunk.bio, self.bio  # rosbags writes to chunk.bio
+    def __init__(self, path: Path, compression: CompressionMode) -> None:
+        super().__init__(path, compression)
+        self.definitions = BytesIO()  # every schema and channel record so far
+
+    def _define(self, add: Callable[[], None]) -> None:
+        """Run rosbags' `add_msgtype`/`add_connection` (which write to chunk.bio) and put
+        the record outside chunks, in the definitions and in a chunk under way."""
+        chunk_bio, self.chunk.bio = self.chunk.bio, BytesIO()
         try:
-            super().add_msgtype(connection)
+            add()
+            record = self.chunk.bio.getvalue()
         finally:
             self.chunk.bio = chunk_bio
+        self.bio.write(record)
+        self.definitions.write(record)
+        if chunk_bio.tell():  # its later messages may be on this channel
+            chunk_bio.write(record)
         self.bio.flush()
 
+    def add_msgtype(self, connection: Connection) -> None:
+        self._define(lambda: McapWriter.add_msgtype(self, connection))
+
     def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
-        chunk_bio, self.chunk.bio = self.chunk.bio, self.bio
-        try:
-            super().add_connection(connection, offered_qos_profiles)
-        finally:
-            self.chunk.bio = chunk_bio
-        self.bio.flush()
+        self._define(lambda: McapWriter.add_connection(self, connection, offered_qos_profiles))
+
+    def _open_chunk(self) -> None:
+        if not self.chunk.bio.tell():
+            self.chunk.bio.write(self.definitions.getbuffer())
+
+    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        self._open_chunk()
+        super().write(connection, timestamp, data)
 
     @property
     def pending_bytes(self) -> int:
@@ -434,6 +457,9 @@ class _BulkMcapStorage(McapWriter):
 
     def write_block(self, data: bytes, index: Sequence[tuple[int, np.ndarray, np.ndarray]]) -> None:
         """Append message records; `index` holds (channel id, log times, offsets in data)."""
+        if not data:
+            return
+        self._open_chunk()
         start = self.chunk.bio.tell()
         self.chunk.bio.write(data)
         for cid, times, offsets in index:
@@ -565,7 +591,8 @@ def open_bag(path: Path) -> _BulkWriter:
     if free < MIN_FREE_BYTES:
         raise InputFileError(f"cannot create bag {path}: only {free // 2**20} MiB free there, "
                              f"{MIN_FREE_BYTES // 2**20} MiB needed to start")
-    writer = _BulkWriter(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer = _BulkWriter(path, version=rosbag2_metadata.VERSION,
+                         storage_plugin=StoragePlugin.MCAP)
     # STORAGE = compression inside the MCAP chunks (what Foxglove and ros2 bag read);
     # FILE would compress the whole file into .mcap.zstd instead.
     writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)

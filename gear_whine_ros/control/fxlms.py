@@ -312,6 +312,16 @@ class FxlmsController:
         return bool(self.status[S_DIVERGED] > 0.5)
 
     @property
+    def holding(self) -> bool:
+        """A run of bad samples: the weights held, the output fading."""
+        return bool(self.status[S_BAD_RUN] >= BAD_SAMPLES)
+
+    @property
+    def saturation(self) -> float:
+        """The share of the time at the output limit (a running average)."""
+        return float(self.status[S_SATURATION])
+
+    @property
     def invalid_samples(self) -> int:
         return int(self.status[S_NAN])
 

@@ -14,6 +14,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from gear_whine_ros.drive.cia402_timing import (
+    DRIVE_HEARTBEAT_PERIOD,
+    MASTER_HEARTBEAT_PERIOD,
+    STATUS_PERIOD,
+)
+
 MAX_LOAD = 0.5  # share of the bitrate a configuration may use
 BITRATES = (125_000, 250_000, 500_000, 1_000_000)  # [bit/s] the usual classical-CAN rates
 ODRIVE_HEARTBEAT_RATE = 10.0  # [Hz] ODrive's default heartbeat (axis.config.can.heartbeat_ms 100)
@@ -39,15 +45,22 @@ class Traffic:
         return self.rate * frame_bits(self.dlc)
 
 
-def drive_traffic(sink: str, send_rate: float) -> tuple[Traffic, ...]:
-    """The periodic frames of a drive sink: what it sends and what it expects back."""
+def drive_traffic(sink: str, send_rate: float, sync: bool = False) -> tuple[Traffic, ...]:
+    """The periodic frames of a drive sink: what it sends and what it expects back
+    (`sync`: cia402's SYNC after each RPDO). Sporadic frames (EMCY, a TPDO1 on a state
+    change, SDO and NMT at the lifecycle steps) are not counted."""
     if sink == "odrive":
         return (Traffic("Set_Input_Torque", send_rate, 8),
                 Traffic("Heartbeat (from the drive)", ODRIVE_HEARTBEAT_RATE, 8))
     if sink == "cia402":
-        # RPDO1: controlword, target torque, mode (5 bytes); the drive answers each with
-        # TPDO1: statusword, actual torque, mode display (5 bytes).
-        return (Traffic("RPDO1", send_rate, 5), Traffic("TPDO1 (from the drive)", send_rate, 5))
+        # RPDO1: controlword, target torque (4 bytes); SYNC without a counter (0 bytes);
+        # TPDO1: statusword, mode display (3 bytes) on its event timer; heartbeats: the
+        # NMT state (1 byte), the drive's and the sink's.
+        return (Traffic("RPDO1", send_rate, 4),
+                *((Traffic("SYNC", send_rate, 0),) if sync else ()),
+                Traffic("TPDO1 (from the drive)", 1.0 / STATUS_PERIOD, 3),
+                Traffic("Heartbeat (from the drive)", 1.0 / DRIVE_HEARTBEAT_PERIOD, 1),
+                Traffic("Heartbeat (the sink's)", 1.0 / MASTER_HEARTBEAT_PERIOD, 1))
     raise ValueError(f"no CAN traffic for sink {sink!r}")
 
 
@@ -56,25 +69,27 @@ def bus_load(traffic: tuple[Traffic, ...], bitrate: float) -> float:
     return sum(t.bits_per_second for t in traffic) / bitrate
 
 
-def max_send_rate(sink: str, bitrate: float) -> float:
+def max_send_rate(sink: str, bitrate: float, sync: bool = False) -> float:
     """[Hz] the highest send rate within MAX_LOAD (the load is linear in the rate)."""
-    fixed = bus_load(drive_traffic(sink, 0.0), bitrate)
-    per_hz = bus_load(drive_traffic(sink, 1.0), bitrate) - fixed
+    fixed = bus_load(drive_traffic(sink, 0.0, sync), bitrate)
+    per_hz = bus_load(drive_traffic(sink, 1.0, sync), bitrate) - fixed
     return max(0.0, (MAX_LOAD - fixed) / per_hz)
 
 
 def load_table(send_rates: dict[str, float]) -> str:
     """Markdown: each sink's load at its send rate on each usual bitrate, and the highest
-    send rate allowed there."""
+    send rate allowed there (cia402 also with drive.sync)."""
     head = " | ".join(f"{b // 1000} kbit/s" for b in BITRATES)
     lines = [f"| sink: frames | {head} |", "|---" * (len(BITRATES) + 1) + "|"]
     for sink, rate in send_rates.items():
-        traffic = drive_traffic(sink, rate)
-        frames = ", ".join(f"{t.name} {t.rate:g} Hz" for t in traffic)
-        cells = []
-        for bitrate in BITRATES:
-            load = bus_load(traffic, bitrate)
-            cells.append(f"{100 * load:.0f} %{' refused' if load > MAX_LOAD else ''} "
-                         f"(at most {max_send_rate(sink, bitrate):.0f} Hz)")
-        lines.append(f"| {sink}: {frames} | {' | '.join(cells)} |")
+        for sync in (False, True) if sink == "cia402" else (False,):
+            traffic = drive_traffic(sink, rate, sync)
+            frames = ", ".join(f"{t.name} {t.rate:g} Hz" for t in traffic)
+            cells = []
+            for bitrate in BITRATES:
+                load = bus_load(traffic, bitrate)
+                cells.append(f"{100 * load:.0f} %{' refused' if load > MAX_LOAD else ''} "
+                             f"(at most {max_send_rate(sink, bitrate, sync):.0f} Hz)")
+            name = f"{sink}{' (drive.sync)' if sync else ''}"
+            lines.append(f"| {name}: {frames} | {' | '.join(cells)} |")
     return "\n".join(lines) + "\n"

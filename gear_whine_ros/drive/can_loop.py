@@ -25,8 +25,10 @@ from gear_whine_ros.closed_loop import ERROR_COLUMNS
 from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig, FxlmsController
 from gear_whine_ros.control.pid import PidGains, PidSpeedController
 from gear_whine_ros.control.secondary_path import load_secondary_path
-from gear_whine_ros.drive.cia402 import Cia402Sink, EmulatedCia402
-from gear_whine_ros.drive.odrive import EmulatedOdrive, OdriveFrames, OdriveSink, load_dbc, open_bus
+from gear_whine_ros.drive.cia402 import Cia402Sink
+from gear_whine_ros.drive.emulated_cia402 import EmulatedCia402
+from gear_whine_ros.drive.emulated_odrive import EmulatedOdrive
+from gear_whine_ros.drive.odrive import OdriveFrames, OdriveSink, load_dbc, open_bus
 from gear_whine_ros.drive.ripple_guard import GuardConfig, RippleGuard
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics import kernel as kn
@@ -81,21 +83,29 @@ def run_can_loop(duration: float, controller: str = "B", control_start: float = 
     out = {name: np.zeros(ticks) for name in ("theta", "error", "commanded", "applied")}
     column = ERROR_COLUMNS[signal]
     now = [0.0]
-    buses, odrive_sink, drive = [], None, None
+    buses, drive_sink, drive = [], None, None
     if sink is not None:
         channel = f"gear-whine-{uuid.uuid4()}"  # a bus of this loop's own
         buses = [open_bus("virtual", channel), open_bus("virtual", channel)]
         ripple_guard = RippleGuard(guard or GuardConfig())
+
+    def clock() -> float:
+        return now[0]
+
+    frame_period = frame_every * plant.period
     if sink == "odrive":
         frames = OdriveFrames(node_id, load_dbc())
         drive = EmulatedOdrive(buses[1], frames)
-        odrive_sink = OdriveSink(buses[0], frames, ripple_guard, clock=lambda: now[0])
+        drive_sink = OdriveSink(frames, ripple_guard, clock=clock, frame_period=frame_period)
     elif sink == "cia402":
-        drive = EmulatedCia402(buses[1], node_id or 1, rated_torque)
-        odrive_sink = Cia402Sink(buses[0], node_id or 1, rated_torque, ripple_guard,
-                                 clock=lambda: now[0])
-        setup_rpdos = drive.rpdos  # the state machine's frames, all answered by now
+        drive = EmulatedCia402(buses[1], node_id or 1, rated_torque, clock=clock)
+        drive_sink = Cia402Sink(node_id or 1, rated_torque, ripple_guard, clock=clock,
+                                frame_period=frame_period)
     try:
+        if drive_sink is not None:
+            drive.poll(0.0)  # its first cycle: a heartbeat, out of power on
+            drive_sink.configure(buses[0])
+            drive_sink.activate()
         steady, applied = pid.output, 0.0
         for k in range(ticks):
             now[0] = (k + 1) * plant.period
@@ -103,28 +113,27 @@ def run_can_loop(duration: float, controller: str = "B", control_start: float = 
             steady = pid.update(row[kn.O_VEL])
             fxlms.enabled = k + 1 >= enable_tick
             y = fxlms.update(row[kn.O_POS + 1], row[kn.O_VEL + 1], row[column])
-            if odrive_sink is None:
+            if drive_sink is None:
                 applied = y
             else:
-                odrive_sink.send(k + 1, y)
+                drive_sink.send(k + 1, y)
                 if k % frame_every == 0:
-                    odrive_sink.service()
-                    if sink == "odrive":
-                        drive.poll(now[0])
-                    elif not drive.wait_for(setup_rpdos + odrive_sink.sent):
+                    drive_sink.service()
+                    if sink == "cia402" and not drive.wait_for(drive_sink.rpdos_sent):
                         raise RuntimeError("the emulated CiA 402 drive did not answer")
-                applied = drive.torque(now[0]) if sink == "odrive" else drive.torque()
+                    drive.poll(now[0])
+                applied = drive.torque(now[0])
             if quantum > 0:
                 applied = quantum * round(applied / quantum)
             out["theta"][k], out["error"][k] = row[kn.O_POS + 1], row[column]
             out["commanded"][k], out["applied"][k] = y, applied
-        if odrive_sink is not None:
-            odrive_sink.close()
     finally:
+        if drive_sink is not None:
+            drive_sink.cleanup()
         if sink == "cia402" and drive is not None:
             drive.close()
         for bus in buses:
             bus.shutdown()
     return CanLoopResult(np.arange(1, ticks + 1) * plant.period, out["theta"], out["error"],
                          out["commanded"], out["applied"],
-                         odrive_sink.sent if odrive_sink is not None else 0, params.teeth_gear)
+                         drive_sink.sent if drive_sink is not None else 0, params.teeth_gear)

@@ -2,11 +2,11 @@
 
 ROS-free, validated like the rig's parameters. `sink: topic` (the default) is the
 emulated motor's /drive/torque_ripple as before; `sink: odrive` sends ODrive
-CANSimple frames, `sink: cia402` CiA 402 cyclic synchronous torque RPDOs, both
-through a RippleGuard to the drive on `interface`/`channel` (python-can: `virtual`
-here, `socketcan` on a rig). With `emulated_drive` the drive's far side runs in the
-node's process on the same virtual bus and publishes the torque it applies as
-/drive/torque_ripple, so the plant closes the loop over CAN.
+CANSimple frames, `sink: cia402` CiA 402 cyclic synchronous torque RPDOs (with `sync`,
+SYNC-synchronous), both through a RippleGuard to the drive on `interface`/`channel`
+(python-can: `virtual` here, `socketcan` on a rig). With `emulated_drive` the drive's
+far side runs in the node's process on the same virtual bus and publishes the torque
+it applies as /drive/torque_ripple, so the plant closes the loop over CAN.
 """
 
 from __future__ import annotations
@@ -16,12 +16,21 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import can
+
 from gear_whine_ros.drive.bus_load import MAX_LOAD, bus_load, drive_traffic
 from gear_whine_ros.drive.ripple_guard import GuardConfig
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics.parameters import _check, _spec
 
 SINKS = ("topic", "odrive", "cia402")
+
+
+def check_interface(interface: str) -> None:
+    """A ParameterError unless python-can has an interface of that name."""
+    if interface not in can.interfaces.VALID_INTERFACES:
+        raise ParameterError(f"CAN interface {interface!r} is not one of python-can's "
+                             f"({', '.join(sorted(can.interfaces.VALID_INTERFACES))})")
 
 
 @dataclass(frozen=True)
@@ -68,6 +77,17 @@ class DriveOptions:
     enabled: bool = _spec(True, "-", "the ripple is sent (false: faded out); may be set at "
                           "run time: ros2 param set /fxlms_node drive.enabled false",
                           "chosen")
+    sync: bool = _spec(False, "-", "cia402: a SYNC producer: RPDO1 synchronous "
+                       "(transmission type 1), applied by the drive at the SYNC (COB-ID 0x80, "
+                       "no counter) the sink sends after each RPDO; 0x1006 = the frame period; "
+                       "the drive takes 3 periods without a SYNC as a lost link (0x6007: "
+                       "fault). A Python timer's jitter may exceed a real drive's SYNC "
+                       "monitoring: check its tolerance first", "CiA 301 (SYNC, 0x1005, 0x1006), "
+                       "CiA 402-2 (cyclic synchronous torque)")
+    master_node_id: int = _spec(127, "-", "cia402: this controller's CANopen node id, its "
+                                "heartbeat's COB-ID 0x700 + id that the drive's consumer "
+                                "0x1016 watches (not the drive's node_id)", "CiA 301 "
+                                "(heartbeat)", low=1, high=127)
     emulated_drive: bool = _spec(True, "-", "run the drive's far side in this process on the "
                                  "virtual bus and publish the torque it applies "
                                  "(/drive/ripple_samples per block with blocks, "
@@ -77,14 +97,22 @@ class DriveOptions:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             _check(f, getattr(self, f.name))
+        if self.sink != "topic":  # at start, not at configure when the bus is opened
+            check_interface(self.interface)
         if self.sink != "topic" and self.emulated_drive and self.interface != "virtual":
             raise ParameterError("parameter 'drive.emulated_drive' needs drive.interface "
                                  f"'virtual' (the emulated drive shares the bus in-process), "
                                  f"not {self.interface!r}")
         if self.dbc and not Path(self.dbc).is_file():
             raise ParameterError(f"parameter 'drive.dbc': file not found: {self.dbc}")
+        if self.sync and self.sink != "cia402":
+            raise ParameterError("parameter 'drive.sync' applies to drive.sink cia402 only, "
+                                 f"not {self.sink!r}")
+        if self.sink == "cia402" and self.master_node_id == self.node_id:
+            raise ParameterError(f"parameter 'drive.master_node_id' = {self.master_node_id} is "
+                                 "the drive's drive.node_id: two nodes cannot share an id")
         if self.sink != "topic":
-            traffic = drive_traffic(self.sink, self.send_rate)
+            traffic = drive_traffic(self.sink, self.send_rate, self.sync)
             load = bus_load(traffic, self.bitrate)
             if load > MAX_LOAD:
                 frames = ", ".join(f"{t.name} {t.rate:g} Hz" for t in traffic)

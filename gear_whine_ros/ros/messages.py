@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, WrenchStamped
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, Int64, MultiArrayDimension
@@ -38,7 +39,8 @@ from gear_whine_ros.topics import (
 )
 
 _CLASSES = {f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}": cls
-            for cls in (AccelStamped, WrenchStamped, Imu, JointState, Float64MultiArray, Int64)}
+            for cls in (AccelStamped, WrenchStamped, Imu, JointState, Float64MultiArray, Int64,
+                        DiagnosticArray)}
 
 
 def message_class(msgtype: str) -> type:

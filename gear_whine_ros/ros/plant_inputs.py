@@ -52,13 +52,14 @@ class PlantInputs:
         self.invalid = invalid
         self.torque = {spec.name: MessageReader(spec, ("wrench.torque.z",))
                        for spec in (STEADY_TORQUE, TORQUE_RIPPLE)}
-        self.ripple_topics = ((RIPPLE_COEFFICIENTS.name, RIPPLE_SAMPLES.name) if blocks
-                              else (TORQUE_RIPPLE.name,))
-        node.create_subscription(WrenchStamped, STEADY_TORQUE.name,
+        self.ripple_specs = ((RIPPLE_COEFFICIENTS, RIPPLE_SAMPLES) if blocks
+                             else (TORQUE_RIPPLE,))
+        self.ripple_topics = tuple(spec.name for spec in self.ripple_specs)
+        node.create_subscription(WrenchStamped, STEADY_TORQUE.relative,
                                  lambda data: self._torque(STEADY_TORQUE.name, STEADY, data),
                                  qos(STEADY_TORQUE), raw=True)
         if not blocks:
-            node.create_subscription(WrenchStamped, TORQUE_RIPPLE.name,
+            node.create_subscription(WrenchStamped, TORQUE_RIPPLE.relative,
                                      lambda data: self._torque(TORQUE_RIPPLE.name, RIPPLE,
                                                                data),
                                      qos(TORQUE_RIPPLE), raw=True)
@@ -69,9 +70,9 @@ class PlantInputs:
         # the coefficients a previous run left with the FxLMS's writer.
         latest = qos(RIPPLE_COEFFICIENTS)
         latest.durability = DurabilityPolicy.VOLATILE
-        node.create_subscription(Float64MultiArray, RIPPLE_COEFFICIENTS.name,
+        node.create_subscription(Float64MultiArray, RIPPLE_COEFFICIENTS.relative,
                                  self._coefficients, latest, raw=True)
-        node.create_subscription(Float64MultiArray, RIPPLE_SAMPLES.name, self._held,
+        node.create_subscription(Float64MultiArray, RIPPLE_SAMPLES.relative, self._held,
                                  qos(RIPPLE_SAMPLES), raw=True)
 
     def _torque(self, topic: str, source: str, data: bytes) -> None:

@@ -58,11 +58,11 @@ class PlantOutputs:
         self.record_wire = BlockWire(SAMPLE_ROWS, RECORD_COLUMNS)
         self.per_sample = (*SENSOR_TOPICS, *(TORQUES if blocks else TORQUES[:1]))
         self.publishers = {name: node.create_publisher(
-            messages.message_class(TOPICS_BY_NAME[name].msgtype), name,
+            messages.message_class(TOPICS_BY_NAME[name].msgtype), TOPICS_BY_NAME[name].relative,
             qos(TOPICS_BY_NAME[name])) for name in self.per_sample}
-        self.block_pub = node.create_publisher(Float64MultiArray, SENSOR_BLOCK.name,
+        self.block_pub = node.create_publisher(Float64MultiArray, SENSOR_BLOCK.relative,
                                                qos(SENSOR_BLOCK))
-        self.record_pub = node.create_publisher(Float64MultiArray, RECORD_BLOCK.name,
+        self.record_pub = node.create_publisher(Float64MultiArray, RECORD_BLOCK.relative,
                                                 qos(RECORD_BLOCK))
         self.clock_pub = node.create_publisher(Clock, "/clock", 10)
         self.watched: list[str] = []

@@ -9,7 +9,6 @@ import signal
 import sys
 import threading
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -18,7 +17,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from gear_whine_ros.config import read_yaml_file
+from gear_whine_ros.config import parse_parameter_files
 from gear_whine_ros.errors import GearWhineError, InputFileError
 from gear_whine_ros.topics import TopicSpec
 
@@ -50,22 +49,44 @@ def executor():
     return EventsExecutor() if EventsExecutor is not None else SingleThreadedExecutor()
 
 
-def check_parameter_files(args: Sequence[str]) -> None:
-    """Refuse an unreadable or malformed ``--params-file`` before rcl parses it.
+# rcl's flags inside --ros-args that take the next argument as their value (arguments.c)
+ROS_VALUE_FLAGS = frozenset({"-p", "--param", "-r", "--remap", "--params-file", "--log-level",
+                             "--log-file-name", "--log-config-file", "-e", "--enclave"})
 
-    rcl reports a YAML error as a C parser trace ("Error parsing a event near line 3,
-    at .../parse.c:776") and prints its own log line first; this says which file and
-    line in one sentence instead.
+
+def check_parameter_files(args: Sequence[str]) -> None:
+    """Refuse the ``--params-file`` files rcl would refuse, before rcl parses them.
+
+    rcl reports a bad file as a C parser trace ("Error parsing a event near line 3,
+    at .../parse.c:776") after a log line of its own; this says which file, why and
+    where in one sentence. The files are read as rcl reads them (config.py), in order
+    and into one set of sections, so a file is refused exactly when rcl refuses it.
     """
-    files = [args[i + 1] for i, a in enumerate(args[:-1]) if a == "--params-file"]
-    for name in files:
-        path = Path(name)
-        data = read_yaml_file(path)
-        if not isinstance(data, dict) or not all(
-                isinstance(v, dict) and isinstance(v.get("ros__parameters"), dict)
-                for v in data.values()):
-            raise InputFileError(f"parameter file {path}: need node sections, each holding "
-                                 "a 'ros__parameters' mapping")
+    parse_parameter_files(parameter_file_arguments(args))
+
+
+def parameter_file_arguments(args: Sequence[str]) -> list[str]:
+    """The files of the ``--params-file`` flags rcl takes from `args` (arguments.c).
+
+    Only flags between ``--ros-args`` and ``--`` (or the end) are rcl's; a flag's value
+    is never itself a flag.
+    """
+    files: list[str] = []
+    ros, i = False, 0
+    while i < len(args):
+        arg = args[i]
+        if arg == "--ros-args":
+            ros = True
+        elif ros and arg == "--":
+            ros = False
+        elif ros and arg in ROS_VALUE_FLAGS:
+            if i + 1 == len(args):
+                raise InputFileError(f"{arg}: no value follows it")
+            if arg == "--params-file":
+                files.append(args[i + 1])
+            i += 1
+        i += 1
+    return files
 
 
 def run_node(make: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:

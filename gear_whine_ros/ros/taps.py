@@ -14,9 +14,13 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
+from gear_whine_ros.ros.messages import message_class
+from gear_whine_ros.topics import TopicSpec
+
 
 class Taps:
-    """One raw subscription per topic: {topic: (message class, QoS)}, on `name`.
+    """One raw subscription per topic: {spec: QoS}, on a node `name` in the node's
+    namespace; `subscriptions` and `take` key them by the topic's contract name.
 
     `own_participant`: on a DDS participant of their own (a second context) rather than
     the node's. A participant's readers share its receive and event threads; a writer
@@ -25,18 +29,21 @@ class Taps:
     may die must not share the participant of the stream that must not stop.
     """
 
-    def __init__(self, node: Node, name: str, topics: Mapping[str, tuple[type, QoSProfile]],
+    def __init__(self, node: Node, name: str, topics: Mapping[TopicSpec, QoSProfile],
                  own_participant: bool = False):
         self.context = None
         context = node.context
         if own_participant:
             self.context = context = rclpy.Context()
             rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(name, context=context, use_global_arguments=False,
+        # In the node's namespace, as the node's own subscriptions would be.
+        self.node = rclpy.create_node(name, namespace=node.get_namespace(), context=context,
+                                      use_global_arguments=False,
                                       start_parameter_services=False)
         self.subscriptions = {
-            topic: self.node.create_subscription(cls, topic, _never_called, profile, raw=True)
-            for topic, (cls, profile) in topics.items()}
+            spec.name: self.node.create_subscription(message_class(spec.msgtype), spec.relative,
+                                                     _never_called, profile, raw=True)
+            for spec, profile in topics.items()}
 
     def take(self, topic: str) -> tuple[bytes, dict] | None:
         """The oldest message not yet taken: (serialized bytes, message info), or None."""

@@ -14,9 +14,12 @@ tick, the drive holding each) and the torque the drive applies goes out on
 go out at send_rate, each carrying the coefficients' ripple at its own time
 (drive.drive_command), and what the drive applies from each frame on goes out as one
 /drive/ripple_samples message per block. Either way the plant closes the loop over CAN.
-CAN drive, real: a timer on the steady clock (wall time, also with use_sim_time) sends
-a frame every 1/send_rate s through the guard, which fades the ripple out when no fresh
-command came within its watchdog.
+CAN drive, real: a timer on the steady clock (wall time, also with use_sim_time) runs
+the sink's cycle every 1/send_rate s (heartbeats; while active a frame through the
+guard, which fades the ripple out when no fresh command came within its watchdog).
+`CanDriveSink` has the drive layer's lifecycle (drive/lifecycle.py: configure,
+activate, deactivate, cleanup, clear_fault, status) and owns the buses and the
+emulated drive; by default its constructor configures and activates.
 """
 
 from __future__ import annotations
@@ -33,16 +36,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from gear_whine_ros.drive.cia402 import EDS, Cia402Sink, EmulatedCia402
+from gear_whine_ros.drive.cia402 import Cia402Sink
+from gear_whine_ros.drive.cia402_od import EDS
 from gear_whine_ros.drive.drive_options import DriveOptions
-from gear_whine_ros.drive.odrive import (
-    DBC,
-    EmulatedOdrive,
-    OdriveFrames,
-    OdriveSink,
-    load_dbc,
-    open_bus,
-)
+from gear_whine_ros.drive.emulated_cia402 import EmulatedCia402
+from gear_whine_ros.drive.emulated_odrive import EmulatedOdrive
+from gear_whine_ros.drive.lifecycle import DriveStatus
+from gear_whine_ros.drive.odrive import DBC, OdriveFrames, OdriveSink, load_dbc, open_bus
 from gear_whine_ros.drive.ripple_guard import RippleGuard
 from gear_whine_ros.physics.motor import HarmonicRipple
 from gear_whine_ros.ros.block_wire import BlockWire
@@ -79,11 +79,11 @@ class TopicSink:
 
     def __init__(self, node: Node, blocks: bool = False) -> None:
         if blocks:
-            self.publisher = node.create_publisher(Float64MultiArray, RIPPLE_COEFFICIENTS.name,
+            self.publisher = node.create_publisher(Float64MultiArray, RIPPLE_COEFFICIENTS.relative,
                                                    qos(RIPPLE_COEFFICIENTS))
             self.coefficients = BlockWire(ORDER_ROWS, COEFFICIENT_COLUMNS)
         else:
-            self.publisher = node.create_publisher(WrenchStamped, TORQUE_RIPPLE.name,
+            self.publisher = node.create_publisher(WrenchStamped, TORQUE_RIPPLE.relative,
                                                    qos(TORQUE_RIPPLE))
         self.wire = TickWire()
 
@@ -100,10 +100,15 @@ class TopicSink:
 
 
 class CanDriveSink:
-    """FxLMS commands to a drive over CAN through the RippleGuard (ODrive or CiA 402)."""
+    """FxLMS commands to a drive over CAN through the RippleGuard (ODrive or CiA 402).
+
+    The drive layer's lifecycle (drive/lifecycle.py) with the buses and the emulated
+    drive owned here: configure() opens them, cleanup() closes them; with `activate`
+    the constructor runs configure() and activate() itself (the node as it is).
+    """
 
     def __init__(self, node: Node, options: DriveOptions, tick_period: float,
-                 transport: Transport) -> None:
+                 transport: Transport, activate: bool = True) -> None:
         self.options = options
         self.period = tick_period
         self.blocks = transport.blocks
@@ -111,40 +116,30 @@ class CanDriveSink:
         self.frame_every = options.frame_every(tick_period)
         self.frame_period = (1.0 / options.send_rate if self.blocks
                              else self.frame_every * tick_period)
-        emulated = options.emulated_drive
+        self.emulated = options.emulated_drive
         self.now = 0.0  # [s] the guard's clock: the stamps' time with the emulated drive
-        clock = (lambda: self.now) if emulated else time.monotonic
+        clock = (lambda: self.now) if self.emulated else time.monotonic
         self.guard = RippleGuard(options.guard())
-        self.guard.set_enabled(options.enabled)
-        # The drive's far side first: the virtual bus delivers only to buses already open,
-        # and the sink's first frames (modes, the state machine) must reach it.
-        self.drive_bus = open_bus(options.interface, options.channel) if emulated else None
-        self.bus = open_bus(options.interface, options.channel)
-        self.drive = None
-        # Its own watchdog (the firmware's): longer than the guard's fade and a frame.
-        watchdog = options.guard().stop_time + 2 * self.frame_period
+        self.bus = self.drive_bus = self.drive = None
         described = Path(options.dbc) if options.dbc else None
         if options.sink == "odrive":
-            frames = OdriveFrames(options.node_id, load_dbc(described or DBC))
-            if emulated:
-                self.drive = EmulatedOdrive(self.drive_bus, frames, watchdog=watchdog)
-            self.sink = OdriveSink(self.bus, frames, self.guard, clock=clock,
-                                   frame_period=self.frame_period)
+            self.frames = OdriveFrames(options.node_id, load_dbc(described or DBC))
+            self.sink = OdriveSink(self.frames, self.guard, clock=clock,
+                                   frame_period=self.frame_period, bitrate=options.bitrate)
         else:
-            if emulated:
-                self.drive = EmulatedCia402(self.drive_bus, options.node_id,
-                                            options.rated_torque)
-            self.sink = Cia402Sink(self.bus, options.node_id, options.rated_torque, self.guard,
+            self.sink = Cia402Sink(options.node_id, options.rated_torque, self.guard,
                                    clock=clock, eds=described or EDS,
-                                   frame_period=self.frame_period)
-            self.setup_frames = self.drive.rpdos if emulated else 0
+                                   frame_period=self.frame_period, sync=options.sync,
+                                   master_node_id=options.master_node_id,
+                                   bitrate=options.bitrate)
+        self.sink.set_enabled(options.enabled)
         self.publisher = self.timer = None
-        if emulated and self.blocks:
-            self.publisher = node.create_publisher(Float64MultiArray, RIPPLE_SAMPLES.name,
+        if self.emulated and self.blocks:
+            self.publisher = node.create_publisher(Float64MultiArray, RIPPLE_SAMPLES.relative,
                                                    qos(RIPPLE_SAMPLES))
             self.samples_wire = BlockWire(SAMPLE_ROWS, RIPPLE_SAMPLE_COLUMNS)
-        elif emulated:
-            self.publisher = node.create_publisher(WrenchStamped, TORQUE_RIPPLE.name,
+        elif self.emulated:
+            self.publisher = node.create_publisher(WrenchStamped, TORQUE_RIPPLE.relative,
                                                    qos(TORQUE_RIPPLE))
             self.wire = TickWire()
         else:
@@ -153,8 +148,63 @@ class CanDriveSink:
             self.timer = node.create_timer(1.0 / options.send_rate, self._service,
                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.logger = node.get_logger()
-        self.fault_reported = False
+        self.fault_reported: str | None = None
         node.add_on_set_parameters_callback(self._on_parameters)
+        if activate:
+            self.configure()
+            self.activate()
+
+    def configure(self) -> None:
+        """Open the buses (the emulated drive's first: the virtual bus delivers only to
+        buses already open), start the emulated drive, configure the sink."""
+        options = self.options
+        if self.emulated:
+            self.drive_bus = open_bus(options.interface, options.channel)
+        self.bus = open_bus(options.interface, options.channel)
+        try:
+            if self.emulated and options.sink == "odrive":
+                # Its own watchdog (the firmware's): longer than the guard's fade and a frame.
+                watchdog = options.guard().stop_time + 2 * self.frame_period
+                self.drive = EmulatedOdrive(self.drive_bus, self.frames, watchdog=watchdog)
+            elif self.emulated:
+                self.drive = EmulatedCia402(self.drive_bus, options.node_id,
+                                            options.rated_torque, clock=lambda: self.now,
+                                            eds=Path(options.dbc) if options.dbc else EDS)
+            if self.drive is not None:
+                self.drive.poll(self.now)  # its first cycle: heartbeat, out of power on
+            self.sink.configure(self.bus)
+        except BaseException:
+            self._close_buses()
+            raise
+
+    def activate(self) -> None:
+        self.sink.activate()
+
+    def deactivate(self) -> None:
+        self.sink.deactivate()
+
+    def clear_fault(self) -> None:
+        self.sink.clear_fault()
+
+    def status(self) -> DriveStatus:
+        return self.sink.status()
+
+    def cleanup(self) -> None:
+        """Zero torque, then the drive's idle state (also after an error); buses closed."""
+        self.sink.cleanup()
+        self._close_buses()
+
+    def shutdown(self) -> None:
+        self.cleanup()
+
+    def _close_buses(self) -> None:
+        if isinstance(self.drive, EmulatedCia402):
+            self.drive.close()
+        self.drive = None
+        for bus in (self.bus, self.drive_bus):
+            if bus is not None:
+                bus.shutdown()
+        self.bus = self.drive_bus = None
 
     def _on_parameters(self, parameters) -> SetParametersResult:
         for p in parameters:
@@ -162,44 +212,48 @@ class CanDriveSink:
                 if not isinstance(p.value, bool):
                     return SetParametersResult(successful=False,
                                                reason="drive.enabled must be true or false")
-                fault = getattr(self.sink, "fault", None)
-                if p.value and fault is not None:  # a drive fault latches: restart the node
-                    return SetParametersResult(successful=False,
-                                               reason=f"the drive reported a fault: {fault}")
-                self.guard.set_enabled(p.value)  # fades in or out, never a step
+                if p.value and self.sink.fault is not None:  # a drive fault latches
+                    return SetParametersResult(
+                        successful=False, reason=f"the drive reported a fault: "
+                        f"{self.sink.fault} (latched until clear_fault or a lifecycle "
+                        "transition)")
+                self.sink.set_enabled(p.value)  # fades in or out, never a step
             elif p.name.startswith("drive."):  # limits and bus: fixed while running
                 return SetParametersResult(successful=False, reason=f"{p.name} is set at "
                                            "start only (restart the node to change it)")
         return SetParametersResult(successful=True)
 
     def _service(self) -> None:
-        """One frame (the real drive's timer); a fault the drive reported is said once."""
+        """One cycle (the real drive's timer); a fault the drive reported is said once."""
         self.sink.service()
-        fault = getattr(self.sink, "fault", None)
-        if fault is not None and not self.fault_reported:
-            self.fault_reported = True
+        fault = self.sink.fault
+        if fault is not None and fault != self.fault_reported:
             self.logger.error(f"{fault}: the ripple fades to zero")
+        self.fault_reported = fault
 
     def _applied(self) -> float:
         """The torque the emulated drive applies now [N m]."""
         if isinstance(self.drive, EmulatedOdrive):
             self.drive.poll(self.now)
             return self.drive.torque(self.now)
-        self.drive.wait_for(self.setup_frames + self.sink.sent)  # it runs in its own thread
-        return self.drive.torque()
+        # It runs in its own thread: the frames sent so far handled, then its cycle.
+        self.drive.wait_for(self.sink.rpdos_sent, self.sink.syncs_sent)
+        self.drive.poll(self.now)
+        return self.drive.torque(self.now)
 
     def send(self, stamp_ns: int, torque: float) -> None:
-        if self.drive is None:
+        if not self.emulated:
             self.sink.send(stamp_ns, torque)
             return
         self.now = stamp_ns * 1e-9
         self.sink.send(stamp_ns, torque)
         if round(self.now / self.period) % self.frame_every == 0:
             self.sink.service(self.now)
-        self.publisher.publish(self.wire.torque(TORQUE_RIPPLE.name, stamp_ns, self._applied()))
+        applied = self._applied() if self.drive is not None else 0.0
+        self.publisher.publish(self.wire.torque(TORQUE_RIPPLE.name, stamp_ns, applied))
 
     def send_harmonic(self, ripple: HarmonicRipple, angle: float, speed: float) -> None:
-        if self.drive is None:
+        if not self.emulated:
             self.sink.send_harmonic(ripple, angle, speed)
             return
         start = ripple.time
@@ -210,30 +264,27 @@ class CanDriveSink:
         first = math.ceil(start / self.frame_period - 1e-9)
         last = math.ceil((start + self.block_period) / self.frame_period - 1e-9)
         times = [k * self.frame_period for k in range(first, last)]
-        rows = [] if times and times[0] <= start + 1e-12 else [(start, self._applied())]
+        applied = self._applied if self.drive is not None else (lambda: 0.0)
+        rows = [] if times and times[0] <= start + 1e-12 else [(start, applied())]
         for t in times:
             self.now = t
             self.sink.service(t)
-            rows.append((max(t, start), self._applied()))
+            rows.append((max(t, start), applied()))
         self.now = start
         self.publisher.publish(self.samples_wire.encode(np.array(rows)))
 
     def close(self) -> None:
-        """Zero torque, then the drive's idle state (also after an error); buses closed."""
+        """The TorqueSink's end: cleanup (zero torque, the drive idle, buses closed)."""
         if self.timer is not None:
             self.timer.cancel()
-        self.sink.close()
-        if isinstance(self.drive, EmulatedCia402):
-            self.drive.close()
-        for bus in (self.bus, self.drive_bus):
-            if bus is not None:
-                bus.shutdown()
+        self.cleanup()
 
 
 def make_sink(node: Node, options: DriveOptions, tick_period: float,
-              transport: Transport | None = None) -> TorqueSink:
-    """The sink `options.sink` names, for the transport's commands."""
+              transport: Transport | None = None, activate: bool = True) -> TorqueSink:
+    """The sink `options.sink` names, for the transport's commands; a CAN drive
+    configured and activated at once with `activate`, else left unconfigured."""
     transport = transport or Transport()
     if options.sink == "topic":
         return TopicSink(node, transport.blocks)
-    return CanDriveSink(node, options, tick_period, transport)
+    return CanDriveSink(node, options, tick_period, transport, activate)

@@ -250,3 +250,89 @@ def test_a_chunk_that_decompresses_beyond_its_stated_size_is_refused(tmp_path: P
     path.write_bytes(body + _record(0x0F, struct.pack("<I", zlib.crc32(body))))
     with pytest.raises(InputFileError, match="decompresses to more than 100 bytes"):
         read_mcap(path)
+
+
+def _definitions_before_the_first_chunk(data: bytes) -> list[tuple[int, int]]:
+    """(opcode, offset) of the schema and channel records before the first chunk."""
+    import struct
+
+    pos, out = 8, []
+    while True:
+        op, length = struct.unpack_from("<BQ", data, pos)
+        if op == 0x06:
+            return out
+        if op in (0x03, 0x04):
+            out.append((op, pos))
+        pos += 9 + length
+
+
+def _topics(path: Path) -> dict[str, str]:
+    bag = read_bag(path)
+    return {t.name: t.msgtype for t in bag.topics.values()}
+
+
+@pytest.mark.parametrize("cut", [False, True])
+@pytest.mark.parametrize("field", ["topic", "schema id", "channel id", "length"])
+def test_a_damaged_definition_before_the_first_chunk_is_repaired_from_its_copies(
+        bag: Path, tmp_path: Path, field: str, cut: bool) -> None:
+    """A flipped bit in the first channel record: its copies (in every chunk, and in the
+    summary) say what it was; the repaired bag has the original's topics and types."""
+    data = bytearray((bag / "rig.mcap").read_bytes())
+    at = next(pos for op, pos in _definitions_before_the_first_chunk(bytes(data)) if op == 0x04)
+    body = at + 9  # channel id (2), schema id (2), topic length (4), topic
+    assert data[body + 8 : body + 12] == b"/rig"
+    flip = {"topic": (body + 10, 0x01),  # /rig/encoder -> /rhg/encoder
+            "schema id": (body + 2, 0x01), "channel id": (body, 0x02),
+            "length": (at + 8, 0x40)}[field]  # the framing lost: read on at the next chunk
+    data[flip[0]] ^= flip[1]
+    damaged = tmp_path / "damaged"
+    shutil.copytree(bag, damaged)
+    (damaged / "rig.mcap").write_bytes(bytes(data[: len(data) * 2 // 3] if cut else data))
+    result = repair(damaged)
+    assert _topics(damaged) == _topics(bag)
+    original, repaired = read_bag(bag), read_bag(damaged)
+    if not cut:
+        assert repaired.data == original.data and result.messages == len(original.data)
+    for topic in repaired.topic_names:  # a prefix, message for message
+        mine = [repaired.data[i] for i in repaired.indices(topic)]
+        assert mine and mine == [original.data[i] for i in original.indices(topic)][: len(mine)]
+
+
+def test_repair_refuses_definitions_that_nothing_can_check(tmp_path: Path) -> None:
+    """rosbags' own writer computes no CRCs and defines its channels once, in the first
+    chunk: cut before its summary, nothing tells whether that definition is intact."""
+    plain = tmp_path / "plain"
+    with Writer(plain, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/chatter", "std_msgs/msg/String", typestore=TYPESTORE)
+        raw = TYPESTORE.serialize_cdr(TYPESTORE.types["std_msgs/msg/String"](data="x" * 3000),
+                                      "std_msgs/msg/String")
+        for k in range(1000):  # several chunks of 1 MiB
+            w.write(conn, k, raw)
+    m = read_mcap(plain / "plain.mcap")
+    data = (plain / "plain.mcap").read_bytes()
+    (plain / "plain.mcap").write_bytes(data[: m.chunks[2].start])
+    with pytest.raises(InputFileError, match=r"not repaired: channel 1 \('/chatter'\) at byte "
+                                             r"\d+ has no CRC over it and no copy"):
+        repair(plain)
+    assert not (plain / "plain.mcap.orig").exists()  # nothing was replaced
+    text, complete = info(plain)
+    assert not complete and "`bag repair` cannot repair it: plain.mcap: channel 1" in text
+
+
+def test_repair_refuses_messages_outside_chunks_that_no_crc_covers(tmp_path: Path) -> None:
+    from mcap.writer import Writer as McapWriter
+
+    path = tmp_path / "unchunked.mcap"
+    raw = TYPESTORE.serialize_cdr(TYPESTORE.types["std_msgs/msg/String"](data="x"),
+                                  "std_msgs/msg/String")
+    with path.open("wb") as f:  # messages outside chunks, no data-section CRC (its default)
+        w = McapWriter(f, use_chunking=False)
+        w.start("ros2", "test")
+        schema = w.register_schema("std_msgs/msg/String", "ros2msg", b"string data")
+        channel = w.register_channel("/chatter", "cdr", schema)
+        for k in range(40):
+            w.add_message(channel, log_time=k, data=raw, publish_time=k)
+        w.finish()
+    path.write_bytes(path.read_bytes()[:-200])  # its summary cut off
+    with pytest.raises(InputFileError, match="messages lie outside chunks, where no CRC"):
+        repair(path)

@@ -13,6 +13,7 @@ import zstandard
 from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
+from rosbags.interfaces import QosDurability, QosHistory, QosReliability
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
@@ -181,7 +182,8 @@ def test_mcap_reads_every_message_as_written(bag: Path) -> None:
             assert channel.message_encoding == "cdr"
             qos = yaml.safe_load(channel.metadata["offered_qos_profiles"])
             spec = TOPICS_BY_NAME[channel.topic]
-            assert qos[0]["reliability"] == spec.qos.reliability
+            # rmw's numbers (rosbag2 metadata version 8, what Humble parses)
+            assert qos[0]["reliability"] == QosReliability[spec.qos.reliability.upper()].value
             assert qos[0]["depth"] == spec.qos.depth
         decoded: dict[str, list[tuple[int, int, int, object]]] = {t: [] for t in ALL_TOPICS}
         for _, channel, message, msg in reader.iter_decoded_messages():
@@ -218,7 +220,7 @@ def assert_same_message(got: object, want: object, where: str) -> None:
 
 def test_metadata_yaml_counts_and_storage(bag: Path) -> None:
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert meta["version"] == 9
+    assert meta["version"] == 8  # what Humble, Jazzy and Kilted all read: test_bag_metadata
     assert meta["storage_identifier"] == "mcap"
     assert meta["relative_file_paths"] == ["rig.mcap"]
     assert meta["compression_mode"] == ""  # chunk compression lives inside the MCAP file
@@ -234,7 +236,9 @@ def test_metadata_yaml_counts_and_storage(bag: Path) -> None:
         spec = TOPICS_BY_NAME[topic["name"]]
         assert topic["type"] == spec.msgtype
         assert topic["serialization_format"] == "cdr"
-        assert topic["offered_qos_profiles"][0]["history"] == spec.qos.history
+        profiles = yaml.safe_load(topic["offered_qos_profiles"])  # a YAML text in version 8
+        assert profiles[0]["history"] == QosHistory[spec.qos.history.upper()].value
+        assert profiles[0]["durability"] == QosDurability[spec.qos.durability.upper()].value
 
 
 def test_chunks_are_zstd_and_in_time_order(bag: Path) -> None:

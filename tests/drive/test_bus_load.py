@@ -27,22 +27,34 @@ def test_the_default_rate_fits_half_a_1_mbit_bus_for_both_sinks() -> None:
     rate = DriveOptions().send_rate
     odrive = bus_load(drive_traffic("odrive", rate), 1e6)
     assert odrive == pytest.approx((rate + 10.0) * 135 / 1e6)  # torque frames + heartbeat
+    # RPDO1 (4 bytes) per frame; TPDO1 (3 bytes) and both heartbeats (1 byte) at 10 Hz.
     cia402 = bus_load(drive_traffic("cia402", rate), 1e6)
-    assert cia402 == pytest.approx(2 * rate * 105 / 1e6)  # each RPDO answered by a TPDO
-    assert max(odrive, cia402) <= MAX_LOAD
+    assert cia402 == pytest.approx((rate * 95 + 10 * 85 + 2 * 10 * 65) / 1e6)
+    sync = bus_load(drive_traffic("cia402", rate, sync=True), 1e6)
+    assert sync == pytest.approx(cia402 + rate * 55 / 1e6)  # a SYNC without data per frame
+    assert max(odrive, cia402, sync) <= MAX_LOAD
     for sink in ("odrive", "cia402"):
         DriveOptions(sink=sink)  # accepted as shipped
+    DriveOptions(sink="cia402", sync=True)
 
 
-@pytest.mark.parametrize("sink", ["odrive", "cia402"])
-def test_the_highest_rate_is_the_budgets_edge(sink: str) -> None:
+@pytest.mark.parametrize(("sink", "sync"), [("odrive", False), ("cia402", False),
+                                            ("cia402", True)])
+def test_the_highest_rate_is_the_budgets_edge(sink: str, sync: bool) -> None:
     for bitrate in (250e3, 1e6):
-        top = max_send_rate(sink, bitrate)
-        assert bus_load(drive_traffic(sink, top), bitrate) == pytest.approx(MAX_LOAD)
-        DriveOptions(sink=sink, send_rate=0.99 * top, bitrate=bitrate)
+        top = max_send_rate(sink, bitrate, sync)
+        assert bus_load(drive_traffic(sink, top, sync), bitrate) == pytest.approx(MAX_LOAD)
+        DriveOptions(sink=sink, send_rate=0.99 * top, bitrate=bitrate, sync=sync)
         with pytest.raises(ParameterError, match=r"^parameter 'drive.send_rate' = [\d.]+ Hz "
                            r"loads the \d+ kbit/s bus \(drive.bitrate\) to 50.5 %"):
-            DriveOptions(sink=sink, send_rate=1.01 * top, bitrate=bitrate)
+            DriveOptions(sink=sink, send_rate=1.01 * top, bitrate=bitrate, sync=sync)
+
+
+def test_cia402_options_that_cannot_work_are_refused() -> None:
+    with pytest.raises(ParameterError, match=r"'drive\.sync' applies to drive\.sink cia402"):
+        DriveOptions(sink="odrive", sync=True)
+    with pytest.raises(ParameterError, match=r"'drive\.master_node_id' = 1 is the drive's"):
+        DriveOptions(sink="cia402", node_id=1, master_node_id=1)
 
 
 def test_a_bitrate_beyond_classical_can_is_refused() -> None:

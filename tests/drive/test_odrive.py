@@ -12,11 +12,11 @@ import cantools
 import numpy as np
 import pytest
 
+from gear_whine_ros.drive.emulated_odrive import EmulatedOdrive
 from gear_whine_ros.drive.odrive import (
     AXIS_CLOSED_LOOP,
     AXIS_IDLE,
     DBC,
-    EmulatedOdrive,
     OdriveFrames,
     OdriveSink,
     load_dbc,
@@ -38,6 +38,19 @@ def buses():
         bus.shutdown()
 
 
+def _active(sink_bus, drive_bus, guard: GuardConfig, now: list[float],
+            frame_period: float = 1e-4) -> tuple[OdriveSink, EmulatedOdrive]:
+    """The emulated drive heartbeating, the sink configured and activated."""
+    frames = OdriveFrames(NODE, load_dbc())
+    drive = EmulatedOdrive(drive_bus, frames)
+    drive.poll(now[0])
+    sink = OdriveSink(frames, RippleGuard(guard), clock=lambda: now[0],
+                      frame_period=frame_period)
+    sink.configure(sink_bus)
+    sink.activate()
+    return sink, drive
+
+
 def _listen(bus) -> list[tuple[int, bytes]]:
     got = []
     while (msg := bus.recv(timeout=0.0)) is not None:
@@ -47,11 +60,8 @@ def _listen(bus) -> list[tuple[int, bytes]]:
 
 def test_sink_frames_decode_to_the_commands_and_the_drive_applies_them(buses) -> None:
     sink_bus, drive_bus, listener = buses
-    frames = OdriveFrames(NODE, load_dbc())
     now = [0.0]
-    sink = OdriveSink(sink_bus, frames, RippleGuard(GuardConfig(fade_time=1e-3)),
-                      clock=lambda: now[0])
-    drive = EmulatedOdrive(drive_bus, frames)
+    sink, drive = _active(sink_bus, drive_bus, GuardConfig(fade_time=1e-3), now, FRAME)
     commands = 0.4 * np.sin(2 * math.pi * 600 * np.arange(100) * FRAME + 0.3)
     sent, applied = [], []
     for k, y in enumerate(commands):
@@ -75,10 +85,9 @@ def test_sink_frames_decode_to_the_commands_and_the_drive_applies_them(buses) ->
 
 def test_close_sends_zero_then_idle_and_nan_never_reaches_the_bus(buses) -> None:
     sink_bus, drive_bus, listener = buses
-    frames = OdriveFrames(NODE, load_dbc())
     now = [0.0]
-    sink = OdriveSink(sink_bus, frames, RippleGuard(GuardConfig()), clock=lambda: now[0])
-    drive = EmulatedOdrive(drive_bus, frames)
+    sink, drive = _active(sink_bus, drive_bus, GuardConfig(), now, FRAME)
+    frames = sink.frames
     for k in range(60):
         now[0] = k * FRAME
         sink.send(k, 0.5 if k < 30 else math.nan)
@@ -125,16 +134,13 @@ def test_bad_configuration_is_a_clear_error_at_start(tmp_path) -> None:
 
 def test_a_drive_fault_in_its_heartbeat_fades_the_ripple_out(buses) -> None:
     sink_bus, drive_bus, _ = buses
-    frames = OdriveFrames(NODE, load_dbc())
     now = [0.0]
-    drive = EmulatedOdrive(drive_bus, frames)
-    sink = OdriveSink(sink_bus, frames, RippleGuard(GuardConfig(fade_time=0.01)),
-                      clock=lambda: now[0])
+    sink, drive = _active(sink_bus, drive_bus, GuardConfig(fade_time=0.01), now, FRAME)
     out = []
     for k in range(400):
         now[0] = k * FRAME
         if k == 200:
-            drive.axis_error = 0x40  # the drive reports an error in its next heartbeat
+            drive.fail(0x40)  # the drive reports the error in its next heartbeat
         sink.send(k, 0.3)
         out.append(sink.service())
         drive.poll(now[0])
@@ -151,14 +157,15 @@ DOCUMENTED = {  # name: (cmd_id, struct layout of the signals, then padding to 8
     "Set_Controller_Mode": (0x0B, "<II"),  # Control_Mode uint32, Input_Mode uint32
     "Set_Input_Torque": (0x0E, "<f4x"),  # Input_Torque float32 [N m]
     "Clear_Errors": (0x18, "<B7x"),  # Identify uint8 (0: no LED blink)
+    # The emulated drive's: Axis_Error uint32, Axis_State, Procedure_Result, Trajectory_Done
+    "Heartbeat": (0x01, "<IBBBx"),
 }
 
 
 def test_the_sinks_frames_have_the_documented_ids_lengths_and_layouts(buses) -> None:
-    sink_bus, _, listener = buses
+    sink_bus, drive_bus, listener = buses
     now = [0.0]
-    sink = OdriveSink(sink_bus, OdriveFrames(NODE, load_dbc()),
-                      RippleGuard(GuardConfig(fade_time=1e-3)), clock=lambda: now[0])
+    sink, _ = _active(sink_bus, drive_bus, GuardConfig(fade_time=1e-3), now, FRAME)
     for k in range(5):  # past the fade in
         now[0] = k * FRAME
         sink.send(k, 0.25)
@@ -177,6 +184,8 @@ def test_the_sinks_frames_have_the_documented_ids_lengths_and_layouts(buses) -> 
             assert decoded == [(0,)]
         elif name == "Set_Controller_Mode":
             assert decoded == [(1, 1)]  # TORQUE_CONTROL, PASSTHROUGH
+        elif name == "Heartbeat":
+            assert decoded == [(0, AXIS_IDLE, 0, 0)]  # before the sink enabled it
         else:
             assert max(d[0] for d in decoded) == pytest.approx(0.25)
             assert decoded[-1] == (0.0,)  # closes at zero torque
@@ -188,8 +197,13 @@ def test_errors_are_cleared_before_closed_loop(buses) -> None:
     sink_bus, drive_bus, listener = buses
     frames = OdriveFrames(NODE, load_dbc())
     drive = EmulatedOdrive(drive_bus, frames)
-    drive.axis_error = 0x800  # latched from before
-    OdriveSink(sink_bus, frames, RippleGuard(GuardConfig()), clock=lambda: 0.0)
+    drive.fail(0x800)  # latched from before
+    drive.poll(0.0)
+    sink = OdriveSink(frames, RippleGuard(GuardConfig()), clock=lambda: 0.0)
+    sink.configure(sink_bus)
+    drive.poll(0.0)
+    assert drive.axis_state == AXIS_IDLE  # refused while the error is latched
+    sink.activate()
     drive.poll(0.0)
     assert drive.axis_error == 0 and drive.axis_state == AXIS_CLOSED_LOOP
     order = [frame_id & 0x1F for frame_id, _ in _listen(listener)]
@@ -211,11 +225,9 @@ def _faded_after(sink, drive, now: list[float], stop_drive_at: float) -> list[fl
 
 def test_a_lost_heartbeat_is_a_fault_and_the_ripple_fades(buses) -> None:
     sink_bus, drive_bus, _ = buses
-    frames = OdriveFrames(NODE, load_dbc())
     now = [0.0]
-    sink = OdriveSink(sink_bus, frames, RippleGuard(GuardConfig(fade_time=0.02)),
-                      clock=lambda: now[0])
-    sent = _faded_after(sink, EmulatedOdrive(drive_bus, frames), now, stop_drive_at=0.3)
+    sink, drive = _active(sink_bus, drive_bus, GuardConfig(fade_time=0.02), now, FRAME)
+    sent = _faded_after(sink, drive, now, stop_drive_at=0.3)
     assert sink.fault is not None and "no heartbeat" in sink.fault
     # The last heartbeat came at 0.2 s (every 0.1 s): lost after 0.7 s, faded in 20 ms.
     assert max(sent[100:690]) == pytest.approx(0.2, rel=1e-6)
@@ -223,9 +235,8 @@ def test_a_lost_heartbeat_is_a_fault_and_the_ripple_fades(buses) -> None:
 
 
 def test_a_bus_that_fails_is_a_fault_not_a_traceback(buses) -> None:
-    sink_bus = buses[0]
-    frames = OdriveFrames(NODE, load_dbc())
-    sink = OdriveSink(sink_bus, frames, RippleGuard(GuardConfig()), clock=lambda: 0.0)
+    sink_bus, drive_bus, _ = buses
+    sink, _ = _active(sink_bus, drive_bus, GuardConfig(), [0.0])
     sink_bus.shutdown()  # the interface went away (bus off, unplugged)
     assert sink.service() == 0.0
     assert sink.fault is not None and "CAN bus failed" in sink.fault

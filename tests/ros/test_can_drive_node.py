@@ -1,7 +1,10 @@
 """fxlms_node with `drive.sink: odrive` and a real (not emulated) drive: the frames on the
 bus, read by an independent listener, stay finite and limited, fade to zero when the
 inputs stop or the controller is disabled at run time, and end at zero, then IDLE; in
-both transports (a torque per tick, or frames from the coefficients of each block)."""
+both transports (a torque per tick, or frames from the coefficients of each block).
+With `drive.sink: cia402` against a CiA 402 drive on wall time (the emulated one, run
+here as a separate device): enabled at start, the ripple applied, and at the node's
+end zero torque and SWITCH ON DISABLED."""
 
 from __future__ import annotations
 
@@ -13,11 +16,17 @@ import cantools
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy import create_node as rclpy_node
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
 
+from gear_whine_ros.drive import ds402_states as ds402
+from gear_whine_ros.drive.cia402_timing import HEARTBEAT_TIMEOUT
+from gear_whine_ros.drive.emulated_cia402 import EmulatedCia402
 from gear_whine_ros.drive.odrive import (
     AXIS_CLOSED_LOOP,
     AXIS_IDLE,
@@ -28,6 +37,7 @@ from gear_whine_ros.drive.odrive import (
 )
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.fxlms_node import FxlmsNode
+from gear_whine_ros.health import ERROR
 from tests.ros.ros_domain import ros_domain
 from tests.ros.sensor_blocks import sensor_block
 
@@ -61,38 +71,41 @@ def _torques(listener) -> list[tuple[float, str, float]]:
     return out
 
 
+def _heartbeats(bus):
+    """The drive's heartbeat every 50 ms (in closed loop, no error): a real drive's far
+    side, started before the node, whose configure waits for one."""
+    return bus.send_periodic(OdriveFrames(1, load_dbc()).frame(
+        "Heartbeat", Axis_Error=0, Axis_State=AXIS_CLOSED_LOOP, Procedure_Result=0,
+        Trajectory_Done_Flag=0), 0.05)
+
+
 @pytest.mark.parametrize("transport, size", [("samples", 1), ("blocks", 10)])
 def test_frames_are_limited_fade_on_stale_input_and_disable_and_end_at_zero(
         context, transport: str, size: int) -> None:
     channel = f"node-{uuid.uuid4()}"
     listener = open_bus("virtual", channel)  # open first: it hears every frame
+    beating = _heartbeats(listener)
     node = FxlmsNode(parameter_overrides=[
         Parameter("transport", value=transport),
         Parameter("block_size", value=size),
         Parameter("control_start", value=0.0), Parameter("drive.sink", value="odrive"),
         Parameter("drive.emulated_drive", value=False), Parameter("drive.channel", value=channel),
         Parameter("drive.send_rate", value=RATE), Parameter("drive.watchdog", value=WATCHDOG),
-        Parameter("drive.fade_time", value=FADE), Parameter("drive.limit", value=0.5)])
+        Parameter("drive.fade_time", value=FADE), Parameter("drive.limit", value=0.5),
+        Parameter("autostart", value=True)])
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     marks = {}
     try:
-        heartbeat = OdriveFrames(1, load_dbc()).frame(  # the drive's, every 50 ms
-            "Heartbeat", Axis_Error=0, Axis_State=AXIS_CLOSED_LOOP, Procedure_Result=0,
-            Trajectory_Done_Flag=0)
-
         def run(seconds: float, feeding: bool) -> None:
             end = time.monotonic() + seconds
             while time.monotonic() < end:
-                if time.monotonic() - run.beat >= 0.05:
-                    listener.send(heartbeat)
-                    run.beat = time.monotonic()
                 if feeding:  # a tick per step, in blocks: the same simulated time
                     run.k += 1
                     if run.k % size == 0:
                         _block(node, run.k - size, size)
                 ex.spin_once(timeout_sec=0.0005)
-        run.k, run.beat = 0, 0.0
+        run.k = 0
         run(0.4, feeding=True)
         marks["stale"] = time.time()  # the bus stamps frames with time.time()
         run(0.2, feeding=False)  # inputs stop: the watchdog fades the ripple out
@@ -109,6 +122,7 @@ def test_frames_are_limited_fade_on_stale_input_and_disable_and_end_at_zero(
     finally:
         ex.shutdown()
         node.destroy_node()
+        beating.stop()
     frames = _torques(listener)
     listener.shutdown()
     torque = np.array([(t, v) for t, name, v in frames if name == "Set_Input_Torque"])
@@ -133,10 +147,11 @@ def test_a_real_drive_gets_its_frames_at_send_rate_of_wall_time_under_sim_time(
     send_rate of wall time (a real drive's watchdog counts wall time)."""
     channel = f"clock-{uuid.uuid4()}"
     listener = open_bus("virtual", channel)
+    beating = _heartbeats(listener)
     node = FxlmsNode(parameter_overrides=[
         Parameter("use_sim_time", value=True), Parameter("drive.sink", value="odrive"),
         Parameter("drive.emulated_drive", value=False), Parameter("drive.channel", value=channel),
-        Parameter("drive.send_rate", value=RATE)])
+        Parameter("drive.send_rate", value=RATE), Parameter("autostart", value=True)])
     clock_node = rclpy_node("sim_clock")
     clock = clock_node.create_publisher(Clock, "/clock", 10)
     ex = SingleThreadedExecutor()
@@ -159,11 +174,175 @@ def test_a_real_drive_gets_its_frames_at_send_rate_of_wall_time_under_sim_time(
         ex.remove_node(node)
         node.destroy_node()
         clock_node.destroy_node()
+        beating.stop()
         listener.shutdown()
     rate = len(frames) / SECONDS
     print(f"\nreal drive under sim time at 0.2x: {rate:.0f} frames/s of wall time "
           f"(send_rate {RATE:g})")
     assert rate == pytest.approx(RATE, rel=0.05)
+
+
+def test_a_cia402_drive_is_enabled_driven_and_left_at_zero_torque(context) -> None:
+    channel = f"cia402-{uuid.uuid4()}"
+    drive_bus, listener = open_bus("virtual", channel), open_bus("virtual", channel)
+    drive = EmulatedCia402(drive_bus, 5, 100.0)  # on wall time, as a drive runs
+    drive.poll()
+    node = FxlmsNode(parameter_overrides=[
+        Parameter("transport", value="blocks"), Parameter("block_size", value=10),
+        Parameter("control_start", value=0.0), Parameter("drive.sink", value="cia402"),
+        Parameter("drive.node_id", value=5), Parameter("drive.emulated_drive", value=False),
+        Parameter("drive.channel", value=channel), Parameter("drive.send_rate", value=RATE),
+        Parameter("autostart", value=True)])
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    applied = []
+    try:
+        assert drive.state == ds402.OPERATION_ENABLED and drive.mode == 10  # at start
+        k, end = 0, time.monotonic() + 1.0
+        while time.monotonic() < end:
+            _block(node, k, 10)
+            k += 10
+            ex.spin_once(timeout_sec=0.0005)
+            drive.poll()
+            applied.append(drive.torque())
+        status = node.sink.status()
+        assert (status.lifecycle, status.drive_state, status.fault) == (
+            "active", ds402.OPERATION_ENABLED, None)
+        assert status.frames_sent > 0.25 * RATE  # its timer, on a loaded machine too
+        assert status.heartbeat_age < HEARTBEAT_TIMEOUT
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+    frames = [(cob, bytes(m.data)) for m in iter(lambda: listener.recv(timeout=0.0), None)
+              if (cob := m.arbitration_id) == 0x205]
+    drive.close()
+    for bus in (drive_bus, listener):
+        bus.shutdown()
+    assert max(np.abs(applied)) > 0.1  # the ripple went through
+    assert frames[-2:] == [(0x205, bytes([0x07, 0, 0, 0])), (0x205, bytes(4))]  # 0x07, 0x00
+    assert drive.state == ds402.SWITCH_ON_DISABLED and drive.torque() == 0.0
+
+
+def _call(ex, client, request, timeout: float = 10.0):
+    """A service call answered while `ex` spins the node (bounded)."""
+    assert client.wait_for_service(timeout_sec=timeout), client.srv_name
+    future = client.call_async(request)
+    end = time.monotonic() + timeout
+    while not future.done() and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.005)
+    assert future.done(), f"{client.srv_name}: no answer within {timeout:g} s"
+    return future.result()
+
+
+def test_the_drive_follows_the_managed_states_through_the_nodes_services(context) -> None:
+    """configure, activate, deactivate, cleanup (lifecycle_msgs/ChangeState) and
+    ~/clear_fault (std_srvs/Trigger) on a real ODrive's bus: the frames of each."""
+    channel = f"lifecycle-{uuid.uuid4()}"
+    listener = open_bus("virtual", channel)
+    beating = _heartbeats(listener)
+    node = FxlmsNode(parameter_overrides=[
+        Parameter("transport", value="blocks"), Parameter("block_size", value=10),
+        Parameter("control_start", value=0.0), Parameter("drive.sink", value="odrive"),
+        Parameter("drive.emulated_drive", value=False), Parameter("drive.channel", value=channel),
+        Parameter("drive.send_rate", value=RATE), Parameter("drive.fade_time", value=FADE),
+        # The inputs may pause for a service call: the ripple holds meanwhile; a slow
+        # adaptation keeps it growing (not diverged) on these made-up samples.
+        Parameter("drive.watchdog", value=0.5), Parameter("step_size", value=1.0)])
+    client = rclpy_node("lifecycle_client")
+    change = client.create_client(ChangeState, "/fxlms_node/change_state")
+    get_state = client.create_client(GetState, "/fxlms_node/get_state")
+    clear = client.create_client(Trigger, "/fxlms_node/clear_fault")
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    ex.add_node(client)
+    k = 0
+
+    def feed(seconds: float) -> list[tuple[float, str, float]]:
+        """Sensor blocks into the node for `seconds` of wall time; the frames heard."""
+        nonlocal k
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            _block(node, k, 10)
+            k += 10
+            ex.spin_once(timeout_sec=0.001)
+        return _torques(listener)
+
+    def transition(transition_id: int) -> list[tuple[float, str, float]]:
+        request = ChangeState.Request()
+        request.transition.id = transition_id
+        assert _call(ex, change, request).success, transition_id
+        return _torques(listener)
+
+    def state() -> str:
+        return _call(ex, get_state, GetState.Request()).current_state.label
+
+    def names(frames) -> list[tuple[str, float]]:
+        return [(name, value) for _, name, value in frames]
+
+    def say(step: str, frames) -> None:
+        """The frames of a step, runs of one kind counted: what the closing figures show."""
+        runs: list[list] = []
+        for name, _ in names(frames):
+            if runs and runs[-1][0] == name:
+                runs[-1][1] += 1
+            else:
+                runs.append([name, 1])
+        print(f"{step}: " + (", ".join(f"{n} x{c}" if c > 1 else n for n, c in runs)
+                             or "no frames"))
+
+    try:
+        assert state() == "unconfigured"
+        assert feed(0.2) == []  # unconfigured: the bus is not even open
+        configured = transition(Transition.TRANSITION_CONFIGURE)
+        say("\nconfigure", configured)
+        assert configured == []  # the bus opened, the drive's heartbeat seen
+        assert feed(0.2) == [] and state() == "inactive"  # nothing enabled
+        activated = transition(Transition.TRANSITION_ACTIVATE)
+        say("activate", activated)
+        assert [name for name, _ in names(activated)[:4]] == [
+            "Set_Controller_Mode", "Set_Input_Torque", "Clear_Errors", "Set_Axis_State"]
+        assert names(activated)[1:4] == [("Set_Input_Torque", 0.0), ("Clear_Errors", 0),
+                                         ("Set_Axis_State", AXIS_CLOSED_LOOP)]
+        running = [v for _, name, v in feed(0.4) if name == "Set_Input_Torque"]
+        assert state() == "active" and max(np.abs(running)) > 1e-3  # the ripple fades in
+        frames = transition(Transition.TRANSITION_DEACTIVATE)
+        say("deactivate", frames)
+        deactivated = names(frames)
+        torques = [v for name, v in deactivated if name == "Set_Input_Torque"]
+        assert deactivated[-2:] == [("Set_Input_Torque", 0.0), ("Set_Axis_State", AXIS_IDLE)]
+        # Faded out over fade_time, not cut: the last frames before zero shrink.
+        fade = np.abs(torques[-round(FADE * RATE) // 2:])
+        assert max(np.abs(torques)) > 0.1 and fade[0] > 0 and fade[-1] == 0.0
+        assert feed(0.2) == [] and state() == "inactive"  # out of closed loop: silent
+        transition(Transition.TRANSITION_ACTIVATE)
+        feed(0.3)
+        beating.stop()  # the drive falls silent: its heartbeat's timeout is a fault
+        lost = [v for _, name, v in feed(HEARTBEAT_TIMEOUT + 0.3) if name == "Set_Input_Torque"]
+        assert node.sink.status().fault is not None and lost[-1] == 0.0
+        assert [h.level for h in node.health() if h.check == "drive"] == [ERROR]
+        beating = _heartbeats(listener)
+        answer = _call(ex, clear, Trigger.Request())
+        assert answer.success and "cleared" in answer.message, answer.message
+        frames = _torques(listener)
+        say("clear_fault", frames)
+        cleared = names(frames)
+        assert ("Clear_Errors", 0) in cleared
+        assert cleared.index(("Clear_Errors", 0)) < cleared.index(("Set_Axis_State",
+                                                                   AXIS_CLOSED_LOOP))
+        again = [v for _, name, v in feed(0.4) if name == "Set_Input_Torque"]
+        assert node.sink.status().fault is None and max(np.abs(again)) > 1e-3
+        transition(Transition.TRANSITION_DEACTIVATE)
+        frames = transition(Transition.TRANSITION_CLEANUP)
+        say("cleanup", frames)
+        cleaned = names(frames)
+        assert cleaned[-1] == ("Set_Axis_State", AXIS_IDLE) and state() == "unconfigured"
+        assert feed(0.1) == []
+    finally:
+        ex.shutdown()
+        client.destroy_node()
+        node.destroy_node()
+        beating.stop()
+        listener.shutdown()
 
 
 def test_bad_drive_configuration_is_a_clear_error_at_start(context, tmp_path) -> None:

@@ -24,7 +24,7 @@ from rclpy.node import Node
 from gear_whine_ros.bag.rig_bag import topic_template
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.runtime import qos
-from gear_whine_ros.topics import GEAR_BEARING_IMU, MESH, MESH_FIELDS, TOPICS
+from gear_whine_ros.topics import GEAR_BEARING_IMU, LIVE_TOPICS, MESH, MESH_FIELDS
 from tests.foxglove_ws import FoxgloveClient
 from tests.ros.ros_domain import ros_domain
 
@@ -98,7 +98,7 @@ def _subscribed_client(port: int) -> tuple[FoxgloveClient, dict[int, str]]:
     client = FoxgloveClient(port, timeout=TIMEOUT)
     assert client.json()["op"] == "serverInfo"
     channels = {c["id"]: c["topic"] for c in client.json()["channels"]}
-    assert set(channels.values()) == {spec.name for spec in TOPICS}
+    assert set(channels.values()) == {spec.name for spec in LIVE_TOPICS}
     client.subscribe(dict(enumerate(channels)))  # subscription id i -> i-th channel
     return client, {i: channels[cid] for i, cid in enumerate(channels)}
 

@@ -16,7 +16,14 @@ from rosbags.highlevel import AnyReader
 
 from gear_whine_ros.bag.rig_bag import TYPESTORE
 from gear_whine_ros.rig_launcher import run_rig
-from gear_whine_ros.topics import ENCODER, FXLMS_WEIGHTS, GEAR_BEARING_IMU, MESH, TOPICS_BY_NAME
+from gear_whine_ros.topics import (
+    DIAGNOSTICS,
+    ENCODER,
+    FXLMS_WEIGHTS,
+    GEAR_BEARING_IMU,
+    MESH,
+    TOPICS_BY_NAME,
+)
 from tests.foxglove_ws import FoxgloveClient
 
 DOMAIN_ID = 201
@@ -69,7 +76,8 @@ def test_rig_with_live_view(tmp_path: Path) -> None:
                               "foxglove_node": 0, "plant_node": 0}, out / "logs"
     assert rig.summary["ticks"] == round(DURATION * 10_000)
     topics = {topic for topic, _, _ in received}
-    assert topics >= {ENCODER.name, GEAR_BEARING_IMU.name, MESH.name, FXLMS_WEIGHTS.name}
+    assert topics >= {ENCODER.name, GEAR_BEARING_IMU.name, MESH.name, FXLMS_WEIGHTS.name,
+                      DIAGNOSTICS.name}  # the nodes' health too (the layout's panel)
 
     # Every forwarded stamped message is the recorded one at its stamp, byte for byte.
     recorded: dict[tuple[str, int], bytes] = {}
@@ -81,7 +89,8 @@ def test_rig_with_live_view(tmp_path: Path) -> None:
     checked = 0
     for topic, log_time, payload in received:
         assert 0 <= log_time <= DURATION * 1e9 + 1e6, (topic, log_time)
-        if TOPICS_BY_NAME[topic].frame_id is not None:
+        # The recorded data, not the health: the recorder logs that at its latest tick.
+        if topic in TOPICS_BY_NAME and TOPICS_BY_NAME[topic].frame_id is not None:
             assert recorded[(topic, log_time)] == payload, (topic, log_time)
             checked += 1
     assert checked > 10

@@ -204,7 +204,7 @@ def test_observer_in_blocks_sends_the_whatifs_weights_at_each_block_end(tmp_path
                 acc.header.stamp = messages.stamp(stamp)
                 acc.linear_acceleration.y = rec.error[k]
                 node.on_encoder(serialize_message(joints))
-                node.on_error(serialize_message(acc))
+                node.on_error_signal(serialize_message(acc))
         finally:
             node.destroy_node()
     ticks = np.round(rec.time / rec.period).astype(int)

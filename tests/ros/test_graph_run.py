@@ -16,17 +16,25 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rosbags.highlevel import AnyReader
 
 from gear_whine_ros import analysis
 from gear_whine_ros.bag.rig_bag import read_rig_bag
 from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
 from gear_whine_ros.control.secondary_path import load_secondary_path
+from gear_whine_ros.health import ERROR, OK
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file
 from gear_whine_ros.rig_launcher import run_rig
 from gear_whine_ros.rig_report import findings
 from gear_whine_ros.simulate import Control, simulate
-from gear_whine_ros.topics import FXLMS_WEIGHTS, TICK_TOPICS, TORQUE_RIPPLE
+from gear_whine_ros.topics import (
+    DIAGNOSTICS,
+    FXLMS_WEIGHTS,
+    RIG_TIMING,
+    TICK_TOPICS,
+    TORQUE_RIPPLE,
+)
 from gear_whine_ros.transport import Transport, weights_due
 
 REPO = Path(__file__).resolve().parents[2]
@@ -88,8 +96,9 @@ def test_lockstep_b_attenuates_y_g_at_the_mesh_orders(lockstep_b) -> None:
 def test_lockstep_graph_equals_the_offline_runner(lockstep_b, offline_b) -> None:
     graph, offline = read_rig_bag(lockstep_b.bag), read_rig_bag(offline_b)
     assert set(offline) <= set(graph)
-    for topic in set(graph) - set(offline):  # the graph's diagnostics, realtime only
-        assert not len(graph[topic]["time_ns"]), topic
+    # The graph's own topics: its health (every run) and its timing (realtime only).
+    assert set(graph) - set(offline) == {DIAGNOSTICS.name, RIG_TIMING.name}
+    assert not len(graph[RIG_TIMING.name]["time_ns"])
     worst = 0.0
     for topic, fields in offline.items():
         for name, values in fields.items():
@@ -209,11 +218,36 @@ def test_killing_the_fxlms_in_realtime_fades_the_ripple_and_keeps_the_deadlines(
     held = np.max(np.abs(ripple[last - fade - 200 : last - fade]))
     assert 0.0 < np.max(np.abs(ripple[last - fade // 2 : last + 1])) < 0.6 * held
     assert ticks - last > 5000  # and the plant went on without the FxLMS
+    # /diagnostics in the bag: the plant says ERROR about the silent FxLMS after the kill
+    # (and not before), within the stale limit plus a diagnostics period or two.
+    statuses = _diagnostics(run.bag)
+    assert {"plant_node: timing", "plant_node: commands", "fxlms_node: controller",
+            "recorder_node: recording"} <= {name for _, name, _, _ in statuses}
+    commands = [(t, level, message) for t, name, level, message in statuses
+                if name == "plant_node: commands"]
+    killed_at = weights[-1] * 1e-9
+    errors = [(t, message) for t, level, message in commands if level == ERROR]
+    assert errors, commands
+    assert all(level == OK for t, level, _ in commands if t < killed_at)
+    assert killed_at < errors[0][0] <= killed_at + plant.command_max_age + 2.5
+    assert "/drive/ripple_coefficients" in errors[0][1]
     timing = run.summary["timing"]
     print(f"\nFxLMS killed at {held_from * period:.3f} s; the ripple zero from "
           f"{(last + 2) * period:.3f} s; {timing['deadline_misses']:.0f} late blocks of "
           f"{timing['blocks']:.0f}")
     assert timing["miss_fraction"] < 0.01  # a smoke bound: bench/graph.py measures it
+
+
+def _diagnostics(bag: Path) -> list[tuple[float, str, int, str]]:
+    """(log time [s], status name, level, message) of every status on /diagnostics."""
+    out = []
+    with AnyReader([bag]) as reader:
+        connections = [c for c in reader.connections if c.topic == DIAGNOSTICS.name]
+        for connection, log_time, raw in reader.messages(connections=connections):
+            message = reader.deserialize(raw, connection.msgtype)
+            out += [(log_time * 1e-9, s.name, int(s.level), s.message)
+                    for s in message.status]
+    return out
 
 
 def _node(module: str, *args: str, domain: int) -> subprocess.CompletedProcess:

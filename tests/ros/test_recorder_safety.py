@@ -159,8 +159,11 @@ def test_sigkill_then_repair_recovers_every_closed_chunk(context, started,
     print(f"killed: {len(salvage.data)} messages in {len(salvage.chunks)} closed chunks, "
           f"{len(stamps)} after repair, of {len(sent)} sent")
     assert result.repaired == ["bag.mcap", "metadata.yaml"]
-    # Every message of every closed chunk: the ticks' messages on each per-tick topic.
-    assert len(stamps) * len(TICK_TOPICS) == len(salvage.data)
+    # Every tick message of every closed chunk, on each per-tick topic (beside them the
+    # nodes' /diagnostics).
+    ticks = {spec.name for spec in TICK_TOPICS}
+    tick_messages = sum(salvage.channels[cid].topic in ticks for cid in salvage.channel_ids)
+    assert len(stamps) * len(TICK_TOPICS) == tick_messages
     # All sent more than a chunk period (plus margin) before the kill are in closed chunks.
     early = sum(1 for t in sent if t < killed_at - 2 * CHUNK_PERIOD - 0.3)
     assert len(stamps) >= early

@@ -1,0 +1,84 @@
+"""A node's checks (health.py) on /diagnostics as diagnostic_msgs/DiagnosticArray.
+
+Once per DIAGNOSTICS_PERIOD of wall time, on the steady clock: health is about the
+machine, and with use_sim_time a timer on the node's clock would follow /clock (in
+lock-step much slower or faster than the wall). Status names follow diagnostic_updater
+("plant_node: timing"); the header has the node's time (simulated with use_sim_time).
+A node with its own loop calls `publish_due()` from it too, so a busy loop still
+reports. The plant publishes from its loop alone, without a timer, and on a DDS
+participant of its own (`own_participant`): its participant carries the sample
+streams, which nothing may hold up (with the diagnostics writer beside them, killing
+the FxLMS in real time stopped those streams in about one run of five: the kill test
+in tests/ros/test_graph_run.py; none in 16 runs with the writer apart).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from gear_whine_ros.health import Health
+from gear_whine_ros.ros.runtime import qos
+from gear_whine_ros.topics import DIAGNOSTICS
+
+DIAGNOSTICS_PERIOD = 1.0  # [s] of wall time
+
+
+class DiagnosticsPublisher:
+    """Publishes `checks()` every DIAGNOSTICS_PERIOD (timer, or publish_due)."""
+
+    def __init__(self, node: Node, checks: Callable[[], Sequence[Health]],
+                 hardware_id: str = "", timer: bool = True,
+                 own_participant: bool = False) -> None:
+        self.node = node
+        self.checks = checks
+        self.hardware_id = hardware_id
+        self.context = self.writer = None
+        publishing = node
+        if own_participant:
+            self.context = rclpy.Context()
+            rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+            self.writer = publishing = rclpy.create_node(
+                f"{node.get_name()}_diagnostics", namespace=node.get_namespace(),
+                context=self.context, use_global_arguments=False,
+                start_parameter_services=False)
+        self.publisher = publishing.create_publisher(DiagnosticArray, DIAGNOSTICS.relative,
+                                                     qos(DIAGNOSTICS))
+        self.due = time.monotonic() + DIAGNOSTICS_PERIOD
+        self.sent = 0
+        self.timer = (node.create_timer(DIAGNOSTICS_PERIOD / 4, self.publish_due,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+                      if timer else None)
+
+    def publish_due(self) -> None:
+        """Publish if a period has passed since the last."""
+        now = time.monotonic()
+        if now < self.due:
+            return
+        self.due = max(self.due + DIAGNOSTICS_PERIOD, now)
+        self.publish()
+
+    def publish(self) -> None:
+        """Publish the checks now."""
+        msg = DiagnosticArray()
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        name = self.node.get_name()
+        msg.status = [DiagnosticStatus(
+            level=bytes([h.level]), name=f"{name}: {h.check}", message=h.message,
+            hardware_id=self.hardware_id,
+            values=[KeyValue(key=k, value=v) for k, v in h.values])
+            for h in self.checks()]
+        self.publisher.publish(msg)
+        self.sent += 1
+
+    def destroy(self) -> None:
+        """Release the participant of its own, if any."""
+        if self.writer is not None:
+            self.writer.destroy_node()
+            self.context.try_shutdown()
