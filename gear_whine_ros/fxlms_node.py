@@ -26,6 +26,14 @@ path table (control/observer.py, the same prediction as `gear-whine whatif`). It
 publishes /drive/torque_ripple and /fxlms/weights; with a replayed controlled bag the
 recorded ripple's effect stays in d (whatif subtracts it offline), and the replay must
 not publish the recorded /drive/torque_ripple beside this node's.
+
+A managed node (rclpy.lifecycle): a CAN drive follows its states (configure opens the
+bus and checks the drive, activate enables it and fades the ripple in, deactivate fades
+it out and takes the drive out of operation, cleanup and shutdown leave it idle at zero
+and close the bus; ros/torque_sinks.CanDriveSink, drive/lifecycle.py), and the weights
+adapt only while the drive applies the ripple. `~/clear_fault` (std_srvs/Trigger)
+resets a latched drive fault; `autostart` configures and activates at start. With the
+topic sink the states change nothing.
 """
 
 from __future__ import annotations
@@ -45,8 +53,7 @@ from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
 from gear_whine_ros.control.observer import Observer
 from gear_whine_ros.control.secondary_path import command_path_mismatch, load_secondary_path
 from gear_whine_ros.drive.drive_options import DriveOptions
-from gear_whine_ros.drive.lifecycle import DriveError
-from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.errors import GearWhineError, ParameterError
 from gear_whine_ros.health import ControllerState, Health, drive_health, fxlms_health
 from gear_whine_ros.physics.motor import HarmonicRipple
 from gear_whine_ros.physics.parameters import RigParameters
@@ -94,7 +101,7 @@ class _Tick:
 
 class FxlmsNode(LifecycleNode):
     """Encoder + error signal in, torque ripple out, one answer per tick; a managed node
-    whose states a CAN drive follows (see the module docstring)."""
+    whose states a CAN drive follows (the module docstring)."""
 
     def __init__(self, sink: TorqueSink | None = None, **kwargs: object) -> None:
         super().__init__("fxlms_node", **kwargs)
@@ -154,26 +161,28 @@ class FxlmsNode(LifecycleNode):
         self.sink = sink if sink is not None else make_sink(self, drive, rig.sensor_period,
                                                             self.transport, activate=False)
         self.drive = self.sink if isinstance(self.sink, CanDriveSink) else None
-        if self.drive is not None:
-            self.create_service(Trigger, "~/clear_fault", self.on_clear_fault)
+        self.create_service(Trigger, "~/clear_fault", self.on_clear_fault)
         self.pending: dict[int, _Tick] = {}
         self.ticks = 0
         self.bad_messages = 0
         self.reported: tuple[np.ndarray | None, int] = (None, 0)  # weights, bad samples
         self.diagnostics = DiagnosticsPublisher(self, self.health)
-        if autostart:
-            self.trigger_configure()
-            self.trigger_activate()
+        # A CAN drive's ripple goes nowhere until active: the weights hold meanwhile
+        # (adapting open loop they would wind up, and fade in saturated).
+        self.controller.adapting = self.drive is None
         signal = config.error_signal
         self.block = self.transport.control_block
         if observer:  # a replayed bag: its per-sample topics
             self.subscribe_sample_topics(signal)
-            return
-        # Serialized in (read in place): a block costs microseconds.
-        self.error_column = 1 + ERROR_COLUMNS[signal]  # the time column first
-        self.blocks = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
-        self.create_subscription(Float64MultiArray, SENSOR_BLOCK.relative, self.on_block,
-                                 qos(SENSOR_BLOCK), raw=True)
+        else:
+            # Serialized in (read in place): a block costs microseconds.
+            self.error_column = 1 + ERROR_COLUMNS[signal]  # the time column first
+            self.blocks = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
+            self.create_subscription(Float64MultiArray, SENSOR_BLOCK.relative, self.on_block,
+                                     qos(SENSOR_BLOCK), raw=True)
+        # Last: once configured, a drive must be left by destroy_node.
+        if autostart and self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
+            self.trigger_activate()
 
     def subscribe_sample_topics(self, signal: str) -> None:
         """The encoder and the error signal's topic, paired by stamp (observer mode)."""
@@ -203,6 +212,8 @@ class FxlmsNode(LifecycleNode):
             self.answer_tick(first, theta[0], speed[0], error[0])
             return
         before = self.controller.invalid_samples
+        if self.drive is not None:  # a fault may have latched since the last block
+            self.controller.adapting = self.drive.applying()
         self.controller.update_block(theta, speed, error, first, self.enable_tick)
         if self.controller.invalid_samples > before:
             self._report_bad()
@@ -222,6 +233,8 @@ class FxlmsNode(LifecycleNode):
         """One tick's update; samples: its ripple, blocks (observer): at a block's end
         the coefficients."""
         self.controller.enabled = index >= self.enable_tick
+        if self.drive is not None:  # a fault may have latched since the last tick
+            self.controller.adapting = self.drive.applying()
         before = self.controller.invalid_samples
         stamp = tick_stamp(index, self.period)
         end = False  # blocks: the tick ends a block
@@ -301,52 +314,68 @@ class FxlmsNode(LifecycleNode):
         return checks
 
     # ---------------------------------------------------------------- managed states
-    def _drive_step(self, step: str, method: str) -> TransitionCallbackReturn:
-        """A transition's drive step, the CAN drive's `method` (nothing without one):
-        FAILURE, said in one line, when the drive cannot do it."""
+    def _drive_step(self, step, target: str) -> TransitionCallbackReturn:
+        """A transition's drive step, `step(drive)` (nothing without a CAN drive).
+
+        A step the drive cannot do is said in one line: FAILURE (the node stays where it
+        was) unless the drive got to `target` anyway (a deactivate whose last frame went
+        unconfirmed), then SUCCESS, so node and drive agree; anything unforeseen is
+        ERROR, whose handler leaves the drive cleaned up."""
         if self.drive is None:
             return TransitionCallbackReturn.SUCCESS
         try:
-            getattr(self.drive, method)()
-        except DriveError as exc:
+            step(self.drive)
+        except GearWhineError as exc:  # DriveError, or a bus that cannot be opened
             self.get_logger().error(f"{exc}")
-            return TransitionCallbackReturn.FAILURE
-        self.get_logger().info(f"drive {step}: {self.drive.status().lifecycle}")
+            reached = self.drive.status().lifecycle == target
+            return (TransitionCallbackReturn.SUCCESS if reached
+                    else TransitionCallbackReturn.FAILURE)
+        except Exception as exc:
+            self.get_logger().error(f"drive: {type(exc).__name__}: {exc}")
+            return TransitionCallbackReturn.ERROR
+        finally:
+            self.controller.adapting = self.drive.applying()
+        self.get_logger().info(f"drive {self.drive.status().lifecycle}")
         return TransitionCallbackReturn.SUCCESS
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return self._drive_step("configured", "configure")
+        return self._drive_step(CanDriveSink.configure, "inactive")
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        result = self._drive_step("activated", "activate")
+        result = self._drive_step(CanDriveSink.activate, "active")
         return result if result != TransitionCallbackReturn.SUCCESS else super().on_activate(
             state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        result = self._drive_step("deactivated", "deactivate")
+        result = self._drive_step(CanDriveSink.deactivate, "inactive")
         return result if result != TransitionCallbackReturn.SUCCESS else \
             super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return self._drive_step("cleaned up", "cleanup")
+        return self._drive_step(CanDriveSink.cleanup, "unconfigured")
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return self._drive_step("shut down", "cleanup")
+        return self._drive_step(CanDriveSink.cleanup, "unconfigured")
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         # Whatever failed: the drive at zero torque, idle, the bus closed (unconfigured).
-        return self._drive_step("reset after an error", "cleanup")
+        return self._drive_step(CanDriveSink.cleanup, "unconfigured")
 
     def on_clear_fault(self, request: Trigger.Request,
                        response: Trigger.Response) -> Trigger.Response:
         """~/clear_fault (std_srvs/Trigger): the drive's fault reset, the ripple fading in
         again when active."""
+        if self.drive is None:
+            response.success, response.message = False, "no CAN drive (drive.sink: topic)"
+            return response
         fault = self.drive.status().fault
         try:
             self.drive.clear_fault()
-        except DriveError as exc:
+        except GearWhineError as exc:
             response.success, response.message = False, str(exc)
             return response
+        finally:
+            self.controller.adapting = self.drive.applying()
         response.success = True
         response.message = (f"cleared: {fault}" if fault else "no fault to clear") + \
             f"; the drive is {self.drive.status().lifecycle}"
@@ -359,10 +388,13 @@ class FxlmsNode(LifecycleNode):
                                       "held (reported once)")
 
     def destroy_node(self) -> None:
-        # The last command is zero ripple; a constructor that failed has no sink yet.
-        if hasattr(self, "sink"):
-            self.sink.close()
-        super().destroy_node()
+        # The last command is zero ripple; a constructor that failed has no sink yet
+        # (Kilted's rclpy destroys such a node at shutdown too).
+        try:
+            if hasattr(self, "sink"):
+                self.sink.close()
+        finally:
+            super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

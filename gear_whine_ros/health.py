@@ -1,12 +1,13 @@
 """What the nodes report on /diagnostics, without ROS: one status per check.
 
-Levels are diagnostic_msgs/DiagnosticStatus's (OK 0, WARN 1, ERROR 2, STALE 3); a node
+Levels are diagnostic_msgs/DiagnosticStatus's (OK 0, WARN 1, ERROR 2); a node
 publishes its checks once per second of wall time (ros.diagnostics), and the recorder
 writes them to the bag. The rules, with the thresholds the README's diagnostics table
 quotes:
 
 * plant_node, timing: in real time the share of late blocks in the last period, OK
-  below LATE_WARN (this machine's block loop measured 0.02-0.16 %), WARN below
+  below LATE_WARN (ten times the 0.1 % a held rate allows, README's node-graph
+  figures), WARN below
   LATE_ERROR, ERROR above (the deadlines no longer hold); in lock-step always OK.
 * plant_node, commands: ERROR while a controller is silent (lock-step: dropped after
   its timeout; real time: no command within command_max_age), its ripple fading or the
@@ -33,8 +34,7 @@ import numpy as np
 
 from gear_whine_ros.drive.lifecycle import DriveStatus
 
-OK, WARN, ERROR, STALE = 0, 1, 2, 3
-LEVELS = ("OK", "WARN", "ERROR", "STALE")
+OK, WARN, ERROR = 0, 1, 2
 
 LATE_WARN = 0.01  # share of late blocks in a period
 LATE_ERROR = 0.05

@@ -447,10 +447,10 @@ class PlantNode(Node):
     def silence(self, topics: list[str], stamp: int) -> str:
         names = []
         for source in topics:
-            topic = STEADY_TORQUE.name if source == STEADY else " or ".join(
-                self.inputs.ripple_topics)
-            nodes = sorted({i.node_name for t in topic.split(" or ")
-                            for i in self.get_publishers_info_by_topic(t)})
+            specs = (STEADY_TORQUE,) if source == STEADY else self.inputs.ripple_specs
+            topic = " or ".join(spec.name for spec in specs)
+            nodes = sorted({i.node_name for spec in specs  # in this node's namespace
+                            for i in self.get_publishers_info_by_topic(spec.relative)})
             names.append(f"{', '.join(nodes)} (on {topic})" if nodes
                          else f"nobody publishes {topic} any more")
         return (f"lockstep: no answer to the tick at {stamp / 1e9:.4f} s within "

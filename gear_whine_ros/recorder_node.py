@@ -35,6 +35,7 @@ from collections import deque
 
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Int64
 
 from gear_whine_ros.bag.rig_bag import RigBagWriter
@@ -44,6 +45,7 @@ from gear_whine_ros.errors import InputFileError, ParameterError
 from gear_whine_ros.health import Health, recording_health
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.diagnostics import DiagnosticsPublisher
 from gear_whine_ros.ros.parameters import declare, declare_value
@@ -69,6 +71,7 @@ from gear_whine_ros.transport import (
 )
 
 COEFFICIENTS = (RIPPLE_COEFFICIENTS.name, FXLMS_COEFFICIENTS.name)
+AS_THEY_COME = {spec.name: spec for spec in (RIG_TIMING, DIAGNOSTICS)}  # recorded unchanged
 PROGRESS_EVERY = 0.01  # [s] wall clock between progress messages, at most
 POLL = 0.001  # [s] wait when nothing has arrived
 QUIET = 0.3  # [s] without a message before a stopping recorder closes the bag
@@ -151,7 +154,7 @@ class RecorderNode(Node):
                 self.latest_stamp = max(self.latest_stamp, int(stamps[-1]))
                 self.arrivals.append((self.latest_stamp, time.monotonic()))
                 return
-        elif topic in (RIG_TIMING.name, DIAGNOSTICS.name):
+        elif topic in AS_THEY_COME and self.readable(topic, data):
             self.timing.append((topic, self.latest_stamp, data))
             return
         elif topic in COEFFICIENTS and self.on_coefficients(data):
@@ -160,6 +163,16 @@ class RecorderNode(Node):
         if self.malformed[topic] == 1:
             self.get_logger().warning(f"{topic}: a malformed message not recorded "
                                       "(reported once)")
+
+    @staticmethod
+    def readable(topic: str, data: bytes) -> bool:
+        """Whether a message recorded as it came deserializes as its topic's type (from
+        any node: another publisher's may be malformed)."""
+        try:
+            deserialize_message(data, messages.message_class(AS_THEY_COME[topic].msgtype))
+        except Exception:  # rclpy says only that it failed, in several exception types
+            return False
+        return True
 
     def on_coefficients(self, data: bytes) -> bool:
         """The weights in an FxLMS's coefficients, after the control blocks that hold a

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gear_whine_ros.drive.lifecycle import DriveStatus
 from gear_whine_ros.health import (
     CONVERGED_CHANGE,
     ERROR,
@@ -16,6 +17,7 @@ from gear_whine_ros.health import (
     WARN,
     ControllerState,
     commands_health,
+    drive_health,
     fxlms_health,
     recording_health,
     timing_health,
@@ -87,3 +89,22 @@ def test_recording_levels() -> None:
 
 def test_values_are_strings_as_diagnostic_status_holds_them() -> None:
     assert values(a=1, b=0.1234567891, c="x") == (("a", "1"), ("b", "0.123457"), ("c", "x"))
+
+
+def _drive(**kw) -> DriveStatus:
+    base = dict(lifecycle="active", drive_state="CLOSED_LOOP_CONTROL", fault=None,
+                heartbeat_age=0.05, heartbeat_timeout=0.5, frames_sent=100, bus_load=0.27,
+                last_torque=0.1)
+    return DriveStatus(**{**base, **kw})
+
+
+def test_drive_levels_follow_the_fault_and_the_heartbeat_age() -> None:
+    assert drive_health(_drive()).level == OK
+    assert drive_health(_drive(heartbeat_age=0.24)).level == OK
+    assert drive_health(_drive(heartbeat_age=0.26)).level == WARN  # past half the timeout
+    lost = drive_health(_drive(fault="ODrive node 1: no heartbeat for 0.50 s"))
+    assert lost.level == ERROR and "no heartbeat" in lost.message
+    # Unconfigured: the bus is closed, no heartbeat is expected.
+    idle = drive_health(_drive(lifecycle="unconfigured", heartbeat_age=float("inf")))
+    assert idle.level == OK
+    assert dict(drive_health(_drive()).values)["bus_load"] == "0.27"

@@ -245,7 +245,13 @@ class Cia402Sink(SinkLifecycle):
         """To OPERATION ENABLED in mode 10 (module doc); the ripple fades in."""
         self._require("activate", INACTIVE)
         self.fault = None
-        self._enable("activate")
+        try:
+            self._enable("activate")
+        except DriveError:
+            # Wherever the enable stopped: out of operation at zero torque (0x07).
+            with contextlib.suppress(*_BUS_ERRORS):
+                self._transmit(DISABLE_OPERATION, 0)
+            raise
         self._start_active()
 
     def _enable(self, step: str) -> None:

@@ -127,10 +127,6 @@ class SinkLifecycle:
     def cleanup(self) -> None:
         raise NotImplementedError
 
-    def shutdown(self) -> None:
-        """A managed node's shutdown: cleanup from whatever state."""
-        self.cleanup()
-
     def close(self) -> None:
         """The TorqueSink's end: cleanup from whatever state."""
         self.cleanup()

@@ -7,9 +7,8 @@ lock-step much slower or faster than the wall). Status names follow diagnostic_u
 A node with its own loop calls `publish_due()` from it too, so a busy loop still
 reports. The plant publishes from its loop alone, without a timer, and on a DDS
 participant of its own (`own_participant`): its participant carries the sample
-streams, which nothing may hold up (with the diagnostics writer beside them, killing
-the FxLMS in real time stopped those streams in about one run of five: the kill test
-in tests/ros/test_graph_run.py; none in 16 runs with the writer apart).
+streams, and a further writer there, read in other processes, can hold them up once a
+reader's process is killed (tests/ros/test_graph_run.py kills the FxLMS in real time).
 """
 
 from __future__ import annotations

@@ -191,11 +191,14 @@ class CanDriveSink:
 
     def cleanup(self) -> None:
         """Zero torque, then the drive's idle state (also after an error); buses closed."""
-        self.sink.cleanup()
-        self._close_buses()
+        try:
+            self.sink.cleanup()
+        finally:
+            self._close_buses()
 
-    def shutdown(self) -> None:
-        self.cleanup()
+    def applying(self) -> bool:
+        """The drive takes the ripple: active, no latched fault."""
+        return self.sink.lifecycle == "active" and self.sink.fault is None
 
     def _close_buses(self) -> None:
         if isinstance(self.drive, EmulatedCia402):

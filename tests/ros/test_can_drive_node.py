@@ -20,6 +20,7 @@ from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy import create_node as rclpy_node
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
@@ -291,8 +292,8 @@ def test_the_drive_follows_the_managed_states_through_the_nodes_services(context
                              or "no frames"))
 
     try:
-        assert state() == "unconfigured"
-        assert feed(0.2) == []  # unconfigured: the bus is not even open
+        assert state() == "unconfigured" and node.sink.bus is None  # not even opened
+        assert feed(0.2) == []
         configured = transition(Transition.TRANSITION_CONFIGURE)
         say("\nconfigure", configured)
         assert configured == []  # the bus opened, the drive's heartbeat seen
@@ -335,13 +336,48 @@ def test_the_drive_follows_the_managed_states_through_the_nodes_services(context
         frames = transition(Transition.TRANSITION_CLEANUP)
         say("cleanup", frames)
         cleaned = names(frames)
-        assert cleaned[-1] == ("Set_Axis_State", AXIS_IDLE) and state() == "unconfigured"
+        assert cleaned[-2:] == [("Set_Input_Torque", 0.0), ("Set_Axis_State", AXIS_IDLE)]
+        assert state() == "unconfigured" and node.sink.bus is None
         assert feed(0.1) == []
     finally:
         ex.shutdown()
         client.destroy_node()
         node.destroy_node()
         beating.stop()
+        listener.shutdown()
+
+
+def test_a_drive_that_does_not_answer_leaves_the_node_unconfigured(context) -> None:
+    """autostart without a drive on the bus: configure fails in one line, nothing is
+    enabled, the node runs on (unconfigured) and says so on /diagnostics; a later
+    configure, once the drive answers, succeeds. ~/clear_fault without a CAN drive
+    answers no."""
+    channel = f"silent-{uuid.uuid4()}"
+    listener = open_bus("virtual", channel)
+    node = FxlmsNode(parameter_overrides=[
+        Parameter("drive.sink", value="odrive"), Parameter("drive.emulated_drive", value=False),
+        Parameter("drive.channel", value=channel), Parameter("autostart", value=True)])
+    topic_node = FxlmsNode(parameter_overrides=[Parameter("autostart", value=True)])
+    try:
+        assert node._state_machine.current_state[1] == "unconfigured"
+        assert node.sink.bus is None and _torques(listener) == []
+        assert not node.controller.adapting  # nothing to apply the ripple: weights held
+        assert node.trigger_configure() == TransitionCallbackReturn.FAILURE  # still silent
+        beating = _heartbeats(listener)
+        try:
+            assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+            assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+            assert node.controller.adapting and node.sink.status().lifecycle == "active"
+        finally:
+            node.trigger_shutdown()
+            beating.stop()
+        assert node.sink.bus is None and not node.controller.adapting
+        answer = topic_node.on_clear_fault(Trigger.Request(), Trigger.Response())
+        assert not answer.success and "no CAN drive" in answer.message
+        assert topic_node.controller.adapting  # the topic sink: the states change nothing
+    finally:
+        node.destroy_node()
+        topic_node.destroy_node()
         listener.shutdown()
 
 

@@ -27,6 +27,7 @@ from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file
 from gear_whine_ros.rig_launcher import run_rig
 from gear_whine_ros.rig_report import findings
+from gear_whine_ros.ros.diagnostics import DIAGNOSTICS_PERIOD
 from gear_whine_ros.simulate import Control, simulate
 from gear_whine_ros.topics import (
     DIAGNOSTICS,
@@ -219,7 +220,8 @@ def test_killing_the_fxlms_in_realtime_fades_the_ripple_and_keeps_the_deadlines(
     assert 0.0 < np.max(np.abs(ripple[last - fade // 2 : last + 1])) < 0.6 * held
     assert ticks - last > 5000  # and the plant went on without the FxLMS
     # /diagnostics in the bag: the plant says ERROR about the silent FxLMS after the kill
-    # (and not before), within the stale limit plus a diagnostics period or two.
+    # (and not before), within the stale limit and a diagnostics period (its stamp: the
+    # plant's simulated time, which runs at about real time here).
     statuses = _diagnostics(run.bag)
     assert {"plant_node: timing", "plant_node: commands", "fxlms_node: controller",
             "recorder_node: recording"} <= {name for _, name, _, _ in statuses}
@@ -229,24 +231,25 @@ def test_killing_the_fxlms_in_realtime_fades_the_ripple_and_keeps_the_deadlines(
     errors = [(t, message) for t, level, message in commands if level == ERROR]
     assert errors, commands
     assert all(level == OK for t, level, _ in commands if t < killed_at)
-    assert killed_at < errors[0][0] <= killed_at + plant.command_max_age + 2.5
+    assert killed_at < errors[0][0] <= killed_at + plant.command_max_age + DIAGNOSTICS_PERIOD
     assert "/drive/ripple_coefficients" in errors[0][1]
     timing = run.summary["timing"]
     print(f"\nFxLMS killed at {held_from * period:.3f} s; the ripple zero from "
           f"{(last + 2) * period:.3f} s; {timing['deadline_misses']:.0f} late blocks of "
-          f"{timing['blocks']:.0f}")
+          f"{timing['blocks']:.0f}; /diagnostics in the bag: 'plant_node: commands' ERROR "
+          f"at {errors[0][0]:.3f} s ({errors[0][1]})")
     assert timing["miss_fraction"] < 0.01  # a smoke bound: bench/graph.py measures it
 
 
 def _diagnostics(bag: Path) -> list[tuple[float, str, int, str]]:
-    """(log time [s], status name, level, message) of every status on /diagnostics."""
+    """(header stamp [s], status name, level, message) of every status on /diagnostics."""
     out = []
     with AnyReader([bag]) as reader:
         connections = [c for c in reader.connections if c.topic == DIAGNOSTICS.name]
-        for connection, log_time, raw in reader.messages(connections=connections):
+        for connection, _, raw in reader.messages(connections=connections):
             message = reader.deserialize(raw, connection.msgtype)
-            out += [(log_time * 1e-9, s.name, int(s.level), s.message)
-                    for s in message.status]
+            stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+            out += [(stamp, s.name, int(s.level), s.message) for s in message.status]
     return out
 
 
