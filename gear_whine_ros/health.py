@@ -7,8 +7,8 @@ quotes:
 
 * plant_node, timing: in real time the share of late blocks in the last period, OK
   below LATE_WARN (ten times the 0.1 % a held rate allows, README's node-graph
-  figures), WARN below
-  LATE_ERROR, ERROR above (the deadlines no longer hold); in lock-step always OK.
+  figures), WARN below LATE_ERROR, ERROR above (the deadlines no longer hold); in
+  lock-step always OK.
 * plant_node, commands: ERROR while a controller is silent (lock-step: dropped after
   its timeout; real time: no command within command_max_age), its ripple fading or the
   steady torque held; WARN when malformed commands came in the last period.
