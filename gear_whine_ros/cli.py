@@ -251,6 +251,13 @@ def _load(config: str | None, overrides: dict[str, float]):
     return params, PidGains.from_mapping(_pick(sections["pid_node"], PidGains), origin=origin)
 
 
+def _sensors(config: str | None):
+    """The rig's sensors from the parameter file's plant section (default ideal)."""
+    from gear_whine_ros.physics.sensors import SensorParameters
+
+    return SensorParameters(**_pick(_sections(config)["plant_node"], SensorParameters))
+
+
 def _transport(args: argparse.Namespace):
     """The transport of the options, else of the parameter file, else the default."""
     from gear_whine_ros.transport import Transport
@@ -275,10 +282,12 @@ def _simulate(args: argparse.Namespace) -> int:
     params, gains = _load(args.config, overrides)
     transport = _transport(args)
     control = _control(args, params, transport)
+    sensors = _sensors(args.config)
     if args.out is not None:
         check_output_dir(args.out)  # refuse before spending minutes simulating
     result = simulate(params, args.duration, gains, out=args.out, progress=not args.quiet,
-                      keep_rows=False, control=control, transport=transport)
+                      keep_rows=False, control=control, transport=transport,
+                      sensors=sensors)
     print(format_summary(result.summary()))
     print(f"transport               {_describe(transport)}")
     if result.controller is not None:

@@ -26,6 +26,7 @@ from gear_whine_ros.control.pid import S_OUTPUT, PidSpeedController, pid_update
 from gear_whine_ros.jit import kernel_jit
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.plant import Plant
+from gear_whine_ros.physics.sensors import N_NOISE, measure_rows
 
 
 @kernel_jit
@@ -35,12 +36,16 @@ def run_loop(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_l: float,
              tf: np.ndarray, tre: np.ndarray, tim: np.ndarray, fx_w: np.ndarray,
              fx_s: np.ndarray, error_col: int, enable_at: int, first_tick: int,
              hold: np.ndarray, extra: np.ndarray, rows: np.ndarray, steady: np.ndarray,
-             ripple: np.ndarray, weights: np.ndarray) -> int:
-    """len(rows) ticks of plant + PID + FxLMS (see the module docstring for the timing)."""
+             ripple: np.ndarray, weights: np.ndarray, sensors_on: bool, sen_c: np.ndarray,
+             sen_s: np.ndarray, noise: np.ndarray) -> int:
+    """len(rows) ticks of plant + PID + FxLMS (see the module docstring for the timing);
+    with `sensors_on` each row goes through the sensors (physics.sensors) first."""
     taken = 0
     for k in range(rows.shape[0]):
         command = pid_s[S_OUTPUT] + hold[0]
         taken += kn.sample_period(y, daq, steps, h, command, m_l, p, kx, kc, kz, work, rows[k])
+        if sensors_on:
+            measure_rows(sen_c, sen_s, noise[k : k + 1], rows[k : k + 1])
         row = rows[k]
         steady[k] = pid_update(pid_c, pid_s, row[kn.O_VEL])
         if first_tick + k + 1 >= enable_at:  # tick index from 1, as its stamp k T
@@ -83,12 +88,16 @@ class ClosedLoop:
         if weights is None:
             weights = np.zeros((n, len(self.fxlms.weights)))
         f, pl = self.fxlms, self.plant
+        sensors = pl.sensors
+        # The noise the plant's own stepping would draw for these ticks, in the same order.
+        on = not sensors.params.ideal
+        noise = sensors.noise(n) if on else np.zeros((0, N_NOISE))
         pl.substeps_taken += run_loop(
             pl.state, pl.daq, pl.steps, pl.h, pl.params.load_torque, pl.p, pl.kx, pl.kc,
             pl.kz, pl.work, self.pid.coefficients, self.pid.state, f.coefficients,
             f.harmonics, f.table_f, f.table_re, f.table_im, f.weights, f.status,
             self.error_column, self.enable_tick, pl.ticks, self.hold, extra, rows, steady,
-            ripple, weights,
+            ripple, weights, on, sensors.coefficients, sensors.state, noise,
         )
         pl.ticks += n
         pl.check_finite()

@@ -31,6 +31,7 @@ if TYPE_CHECKING:
     from gear_whine_ros.control.fxlms import FxlmsConfig
     from gear_whine_ros.control.pid import PidGains
     from gear_whine_ros.physics.parameters import RigParameters
+    from gear_whine_ros.physics.sensors import SensorParameters
     from gear_whine_ros.plant_options import PlantOptions
     from gear_whine_ros.transport import Transport
 
@@ -80,7 +81,8 @@ FXLMS = NodeSpec("fxlms_node", "gear_whine_ros.fxlms_node", FXLMS_NODE_OPTIONS,
                  (RIG, "control.fxlms:FxlmsConfig", TRANSPORT),
                  (("drive.", "drive.drive_options:DriveOptions"),))
 PLANT = NodeSpec("plant_node", "gear_whine_ros.plant_node",
-                 classes=(RIG, "plant_options:PlantOptions", TRANSPORT))
+                 classes=(RIG, "plant_options:PlantOptions", TRANSPORT,
+                          "physics.sensors:SensorParameters"))
 # The optional live view; its parameters are foxglove_bridge.FoxgloveOptions' fields,
 # spelled out so that reading the graph does not load the Foxglove SDK.
 FOXGLOVE = NodeSpec("foxglove_node", "gear_whine_ros.foxglove_node",
@@ -202,6 +204,7 @@ class GraphSetup:
     gains: PidGains
     fxlms: FxlmsConfig | None
     fxlms_options: dict[str, Any]
+    sensors: SensorParameters
 
 
 def validate(controller: str, params: dict[str, dict[str, Any]]) -> GraphSetup:
@@ -209,6 +212,7 @@ def validate(controller: str, params: dict[str, dict[str, Any]]) -> GraphSetup:
     from gear_whine_ros.control.fxlms import FxlmsConfig
     from gear_whine_ros.control.pid import PidGains, check_loop_rate
     from gear_whine_ros.physics.parameters import RigParameters
+    from gear_whine_ros.physics.sensors import SensorParameters
     from gear_whine_ros.plant_options import PlantOptions
     from gear_whine_ros.transport import Transport
 
@@ -226,6 +230,7 @@ def validate(controller: str, params: dict[str, dict[str, Any]]) -> GraphSetup:
             if differs:
                 raise ParameterError(f"{node} and plant_node disagree on the parameter(s) "
                                      f"{', '.join(differs)}: put them under '/**'")
+    sensors = SensorParameters(**_pick(plant, SensorParameters))
     options = PlantOptions.from_mapping(_pick(plant, PlantOptions), origin="plant_node")
     options.check_recorder_window(transport.control_block)
     for node, fxlms in (("plant_node", options.fxlms),
@@ -242,4 +247,4 @@ def validate(controller: str, params: dict[str, dict[str, Any]]) -> GraphSetup:
             values["harmonics"] = tuple(values["harmonics"])
         fxlms = FxlmsConfig(**values)
     extra = {k: v for k, v in params["fxlms_node"].items() if k in FXLMS_NODE_OPTIONS}
-    return GraphSetup(rig, options, transport, gains, fxlms, extra)
+    return GraphSetup(rig, options, transport, gains, fxlms, extra, sensors)

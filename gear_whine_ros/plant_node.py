@@ -49,6 +49,7 @@ from gear_whine_ros.health import Health, commands_health, timing_health
 from gear_whine_ros.physics.motor import HarmonicRipple, HeldRipple, MotorCommand
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import Plant
+from gear_whine_ros.physics.sensors import SensorParameters
 from gear_whine_ros.plant_options import PlantOptions
 from gear_whine_ros.realtime import (
     LatestCommands,
@@ -87,7 +88,8 @@ class PlantNode(Node):
         self.rig = declare(self, RigParameters)
         self.options = declare(self, PlantOptions)
         self.transport = declare(self, Transport)
-        self.plant = Plant(self.rig)
+        sensors = declare(self, SensorParameters)
+        self.plant = Plant(self.rig, sensors=sensors)
         self.plant.reset()
         warm = Plant(self.rig)  # compile before appearing on the graph (pid_node)
         warm.step_row(0.0)

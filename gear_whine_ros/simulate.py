@@ -28,6 +28,7 @@ from gear_whine_ros.errors import InputFileError, ParameterError
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import MESH, Plant
+from gear_whine_ros.physics.sensors import SensorParameters
 from gear_whine_ros.progress import Progress
 from gear_whine_ros.topics import MESH_FIELDS
 from gear_whine_ros.transport import (
@@ -169,8 +170,12 @@ def simulate(
     control: Control | None = None,
     injection: np.ndarray | None = None,
     transport: Transport | None = None,
+    sensors: SensorParameters | None = None,
 ) -> SimulationResult:
     """Run plant + PID (+ FxLMS) for `duration` seconds of simulated time.
+
+    sensors: what the controllers and the bag see of the sampled signals
+    (physics.sensors; default ideal).
 
     transport: how the controllers see the samples and command the motor
     (transport.py; default blocks of 20, the graph's default). keep_rows=False holds
@@ -180,7 +185,7 @@ def simulate(
     """
     transport = transport or Transport()
     gains = gains or PidGains()
-    plant = Plant(params)
+    plant = Plant(params, sensors=sensors)
     check_pid_can_hold(plant, gains)
     ticks = run_ticks(duration, plant.period, transport)
     check_loop_rate(gains, params.motor_side_inertia, plant.period * transport.control_block)

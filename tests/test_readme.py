@@ -7,6 +7,7 @@ from pathlib import Path
 from gear_whine_ros.drive.bus_load import load_table
 from gear_whine_ros.drive.drive_options import DriveOptions
 from gear_whine_ros.physics.parameters import parameter_table
+from gear_whine_ros.physics.sensors import SensorParameters
 from gear_whine_ros.topics import (
     mesh_fields_markdown_table,
     topics_markdown_table,
@@ -42,6 +43,10 @@ def test_bus_load_table_is_current() -> None:
 
 def test_parameter_table_is_current() -> None:
     assert _block("parameters") == parameter_table()
+
+
+def test_sensor_parameter_table_is_current() -> None:
+    assert _block("sensor-parameters") == parameter_table(SensorParameters)
 
 
 def test_readme_names_the_two_commands_and_ci_runs_the_test_one() -> None:

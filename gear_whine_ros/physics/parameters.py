@@ -249,11 +249,12 @@ def _check(f: dataclasses.Field, value: Any) -> None:
         )
 
 
-def parameter_table() -> str:
-    """Markdown table of every parameter: name, default, unit, range, description, source."""
+def parameter_table(cls: type = RigParameters) -> str:
+    """Markdown table of every parameter of `cls` (fields made with _spec): name, default,
+    unit, range, description, source."""
     rows = ["| parameter | default | unit | allowed | description | source |",
             "|---|---|---|---|---|---|"]
-    for f in dataclasses.fields(RigParameters):
+    for f in dataclasses.fields(cls):
         m = f.metadata
         default = f"`{f.default!r}`" if f.default != "" else "(empty)"
         rows.append(f"| `{f.name}` | {default} | {m['unit']} | {_allowed(m)} | "

@@ -32,6 +32,7 @@ from gear_whine_ros.physics.mesh_stiffness import (
 )
 from gear_whine_ros.physics.motor import HarmonicRipple, HeldRipple, MotorCommand
 from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.physics.sensors import SensorModel, SensorParameters
 from gear_whine_ros.topics import MESH_FIELDS
 
 # Row layout of the sampled output (see kernel.sample_period).
@@ -86,10 +87,14 @@ class Plant:
         Validated parameters (SI).
     stiffness : MeshStiffness, optional
         Overrides the table the parameters ask for (tests, user tables).
+    sensors : SensorParameters, optional
+        What the sampled rows go through (physics.sensors); ideal by default.
     """
 
-    def __init__(self, params: RigParameters, stiffness: MeshStiffness | None = None) -> None:
+    def __init__(self, params: RigParameters, stiffness: MeshStiffness | None = None,
+                 sensors: SensorParameters | None = None) -> None:
         self.params = params
+        self.sensor_params = sensors or SensorParameters()
         self.geometry: GearGeometry = gear_geometry(params)
         if stiffness is None:
             stiffness = mesh_stiffness(params, self.geometry)
@@ -147,6 +152,7 @@ class Plant:
             self.daq[kn.DAQ_INTEGRALS + 2 * j + 1] = value * t
         self.ticks = 0
         self._held = 0.0
+        self.sensors = SensorModel(self.sensor_params, self.period)  # its noise from the seed
 
     def set_steady_state(self, y: np.ndarray) -> None:
         """Static equilibrium under M_L at the target speed (friction and damping aside)."""
@@ -180,6 +186,7 @@ class Plant:
         self.ticks += 1
         if not math.isfinite(row[kn.O_MESH + kn.D_FN]):  # a NaN anywhere reaches F_N at once
             self.check_finite()
+        self.sensors.measure(row[None, :])
         return row
 
     def step_block(self, n: int, command: MotorCommand, extra: np.ndarray | None = None
@@ -212,6 +219,7 @@ class Plant:
                 self._held = float(held[taken[-1]])
         self.ticks += n
         self.check_finite()
+        self.sensors.measure(rows)
         return rows, applied
 
     def applied_now(self, command: MotorCommand) -> tuple[float, float, float]:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from rosbags.highlevel import AnyReader
 
 from gear_whine_ros import analysis
@@ -24,6 +25,7 @@ from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
 from gear_whine_ros.control.secondary_path import load_secondary_path
 from gear_whine_ros.health import ERROR, OK
 from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.physics.sensors import SensorParameters
 from gear_whine_ros.resources import secondary_path_file
 from gear_whine_ros.rig_launcher import run_rig
 from gear_whine_ros.rig_report import findings
@@ -40,6 +42,7 @@ from gear_whine_ros.transport import Transport, weights_due
 
 REPO = Path(__file__).resolve().parents[2]
 DOMAIN_LOCKSTEP, DOMAIN_REALTIME, DOMAIN_KILL, DOMAIN_REPEAT = 178, 179, 180, 181
+DOMAIN_NOISY = 161
 DURATION = 1.0  # [s] simulated: 0.5 s baseline, 0.5 s controller B
 TICKS = 10_000
 
@@ -94,8 +97,10 @@ def test_lockstep_b_attenuates_y_g_at_the_mesh_orders(lockstep_b) -> None:
     assert np.all(db < -15.0), db
 
 
-def test_lockstep_graph_equals_the_offline_runner(lockstep_b, offline_b) -> None:
-    graph, offline = read_rig_bag(lockstep_b.bag), read_rig_bag(offline_b)
+def _largest_difference(graph_bag: Path, offline_bag: Path) -> float:
+    """Every message of the offline bag in the graph's: stamps and integers equal, the
+    largest float difference relative to its field's range returned."""
+    graph, offline = read_rig_bag(graph_bag), read_rig_bag(offline_bag)
     assert set(offline) <= set(graph)
     # The graph's own topics: its health (every run) and its timing (realtime only).
     assert set(graph) - set(offline) == {DIAGNOSTICS.name, RIG_TIMING.name}
@@ -111,6 +116,11 @@ def test_lockstep_graph_equals_the_offline_runner(lockstep_b, offline_b) -> None
                     worst = max(worst, float(np.max(np.abs(other - values))) / scale)
                 else:
                     np.testing.assert_array_equal(other, values, err_msg=f"{topic} {name}")
+    return worst
+
+
+def test_lockstep_graph_equals_the_offline_runner(lockstep_b, offline_b) -> None:
+    worst = _largest_difference(lockstep_b.bag, offline_b)
     a = analysis.analyse(analysis.load(lockstep_b.bag), 0.75, 1.0)
     b = analysis.analyse(analysis.load(offline_b), 0.75, 1.0)
     db = {k: 20 * np.log10(a.orders[k] / b.orders[k]) for k in a.orders}
@@ -121,6 +131,30 @@ def test_lockstep_graph_equals_the_offline_runner(lockstep_b, offline_b) -> None
     assert worst <= 1e-9
     for label, values in db.items():
         assert np.all(np.abs(values) <= 0.5), (label, values)
+
+
+def test_lockstep_graph_equals_the_offline_runner_with_noisy_sensors(tmp_path: Path) -> None:
+    """The rig's sensors on (encoder counts, accelerometer noise from a seed): the graph's
+    samples are still the offline runner's, noise included."""
+    sensors = {"encoder_counts": 2**16, "accelerometer_noise_density": 5e-4,
+               "noise_seed": 5}
+    params = tmp_path / "sensors.yaml"
+    params.write_text(yaml.safe_dump({
+        "/**/plant_node": {"ros__parameters": sensors},
+        "/**/fxlms_node": {"ros__parameters": {"control_start": 0.1}}}))
+    run = run_rig("B", 0.3, tmp_path / "noisy", params=params, domain_id=DOMAIN_NOISY,
+                  echo=False)
+    assert run.exit_codes["plant_node"] == 0, run.out / "logs"
+    signal_b = CONTROLLERS["B"]
+    control = Control(FxlmsConfig(error_signal=signal_b),
+                      load_secondary_path(secondary_path_file(signal_b, True)),
+                      start_time=0.1)
+    offline = tmp_path / "offline"
+    simulate(RigParameters(), 0.3, out=offline, progress=False, control=control,
+             transport=Transport(), sensors=SensorParameters(**sensors))
+    worst = _largest_difference(run.bag, offline)
+    print(f"\nnoisy sensors, graph vs offline: largest sample difference {worst:g}")
+    assert worst <= 1e-9
 
 
 def test_lockstep_is_deterministic(lockstep_b, transport: Transport, tmp_path: Path) -> None:
