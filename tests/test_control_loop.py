@@ -117,3 +117,26 @@ def test_controller_a_with_the_gear_velocity_error(baseline: np.ndarray,
     print(f"A (velocity): own error attenuation at orders 1-3: {np.round(att, 1)} dB")
     assert np.all(att >= 20.0)
     assert np.abs(result.torque_ripple).max() < 5.0  # no limit cycle at the output limit
+
+
+@pytest.mark.parametrize("phase", [60.0, 120.0])
+def test_a_wrong_secondary_path_phase_converges_within_90_deg_and_is_caught_beyond(
+        baseline: np.ndarray, transport: Transport, phase: float) -> None:
+    """B with its table's phase off by `phase` at every order: 60 deg still converges
+    (slower: the gradient's projection is cos 60 = 0.5 of the true one), 120 deg drives
+    the weights away, which the controller detects, freezes and fades out."""
+    signal = CONTROLLERS["B"]
+    path = load_secondary_path(secondary_path_file(signal, transport.blocks))
+    control = Control(FxlmsConfig(error_signal=signal, path_phase_error=phase), path,
+                      start_time=START)
+    result = simulate(RigParameters(), END, progress=False, control=control,
+                      transport=transport)
+    att = attenuation_db(baseline, result.rows, ERROR_COLUMNS[signal])
+    print(f"B ({transport.transport}) with the path's phase off by {phase:g} deg: "
+          f"{np.round(att, 1)} dB, diverged {result.controller.diverged}")
+    if phase < 90.0:
+        assert not result.controller.diverged and np.all(att >= 20.0)
+    else:
+        assert result.controller.diverged
+        assert result.torque_ripple[-1] == 0.0  # faded out: the rig back at its baseline
+        assert np.all(np.abs(att) < 1.0)

@@ -95,6 +95,13 @@ class FxlmsConfig:
     ramp_time: float = 0.05  # [s] fade of the ripple after a freeze
     highpass_hz: float = 5.0  # DC removal of a velocity error signal [Hz]
     speed_filter_hz: float = 5.0  # low-pass of the speed that picks S(h f_mesh) [Hz]
+    # The controller's model of S against the table: |S| times path_gain_error, its phase
+    # plus path_phase_error [deg]. 1 and 0: the table as identified. A study of the
+    # robustness to a wrong identification; the FxLMS's stability needs the phase error
+    # within 90 deg at every order (Morgan 1980; Elliott, Signal Processing for Active
+    # Control, 2001, ch. 3).
+    path_gain_error: float = 1.0
+    path_phase_error: float = 0.0
 
     def __post_init__(self) -> None:
         if self.error_signal not in ERROR_SIGNALS:
@@ -117,6 +124,13 @@ class FxlmsConfig:
                 raise ParameterError(f"fxlms parameter '{name}' = {value!r} must be finite > 0")
         if not (math.isfinite(self.leakage) and self.leakage >= 0.0):
             raise ParameterError(f"fxlms parameter 'leakage' = {self.leakage!r} must be >= 0")
+        if not (math.isfinite(self.path_gain_error) and 0.01 <= self.path_gain_error <= 100.0):
+            raise ParameterError(f"fxlms parameter 'path_gain_error' = "
+                                 f"{self.path_gain_error!r} must be in [0.01, 100]")
+        if not (math.isfinite(self.path_phase_error)
+                and -180.0 <= self.path_phase_error <= 180.0):
+            raise ParameterError(f"fxlms parameter 'path_phase_error' = "
+                                 f"{self.path_phase_error!r} must be in [-180, 180] deg")
         if not (math.isfinite(self.divergence_factor) and self.divergence_factor >= 1.0):
             raise ParameterError(
                 f"fxlms parameter 'divergence_factor' = {self.divergence_factor!r} must be >= 1"
@@ -284,8 +298,10 @@ class FxlmsController:
         ])
         self.harmonics = np.array(config.harmonics, dtype=np.int64)
         self.table_f = np.ascontiguousarray(path.frequency, dtype=float)
-        self.table_re = np.ascontiguousarray(path.gain.real, dtype=float)
-        self.table_im = np.ascontiguousarray(path.gain.imag, dtype=float)
+        model = path.gain * config.path_gain_error * np.exp(
+            1j * math.radians(config.path_phase_error))  # as identified unless erred
+        self.table_re = np.ascontiguousarray(model.real, dtype=float)
+        self.table_im = np.ascontiguousarray(model.imag, dtype=float)
         self.weights = np.zeros(2 * len(config.harmonics))
         self.status = np.zeros(N_STATUS)
         self.status[S_HOLD_RAMP] = 1.0

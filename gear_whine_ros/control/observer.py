@@ -38,6 +38,7 @@ from gear_whine_ros.control.fxlms import (
     fxlms_update,
     output_gain,
 )
+from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.jit import kernel_jit
 
 
@@ -104,6 +105,12 @@ class Observer:
     """An FxLMS controller run open loop, one recorded sample at a time."""
 
     def __init__(self, controller: FxlmsController) -> None:
+        c = controller.config
+        if c.path_gain_error != 1.0 or c.path_phase_error != 0.0:
+            # The prediction runs through the controller's own table: an erred model
+            # would be both the plant and the model here, and show no error at all.
+            raise ParameterError("a what-if or observer predicts with the FxLMS's table: "
+                                 "path_gain_error and path_phase_error must be 1 and 0")
         self.controller = controller
         self.applied = np.zeros(len(controller.weights) + 1)  # block transport: in force
 

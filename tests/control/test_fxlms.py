@@ -179,8 +179,34 @@ def test_table_must_cover_the_orders_and_match_the_signal() -> None:
                         TEETH, MESH_HZ)
 
 
+def test_a_path_error_rotates_and_scales_the_controllers_model_only() -> None:
+    path = table()
+    erred = FxlmsController(FxlmsConfig(path_gain_error=2.0, path_phase_error=30.0), path,
+                            DT, TEETH, MESH_HZ)
+    model = erred.table_re + 1j * erred.table_im
+    np.testing.assert_allclose(model, path.gain * 2.0 * np.exp(1j * math.radians(30.0)))
+    np.testing.assert_array_equal(erred.path.gain, path.gain)  # the table itself kept
+    exact = FxlmsController(FxlmsConfig(), path, DT, TEETH, MESH_HZ)
+    np.testing.assert_array_equal(exact.table_re + 1j * exact.table_im, path.gain)
+
+
+@pytest.mark.parametrize("phase, converges", [(60.0, True), (120.0, False)])
+def test_a_phase_error_within_90_deg_still_cancels_and_beyond_is_detected(
+        phase: float, converges: bool) -> None:
+    c = FxlmsController(FxlmsConfig(harmonics=(1,), step_size=20.0, path_phase_error=phase),
+                        table(), DT, TEETH, MESH_HZ)
+    c.enabled = True
+    e = run(c, 2.0, lambda th: math.cos(TEETH * th))
+    if converges:
+        assert not c.diverged and tone(e, 1) < 0.01  # 40 dB down from the unit tone
+    else:
+        assert c.diverged and c.output == 0.0  # frozen, faded out
+
+
 def test_bad_options_are_refused() -> None:
     for kwargs in ({"harmonics": ()}, {"harmonics": (0,)}, {"harmonics": (1, 1)},
-                   {"step_size": -1.0}, {"error_signal": "nope"}, {"leakage": -1.0}):
+                   {"step_size": -1.0}, {"error_signal": "nope"}, {"leakage": -1.0},
+                   {"path_gain_error": 0.0}, {"path_gain_error": float("nan")},
+                   {"path_phase_error": 181.0}):
         with pytest.raises(ParameterError):
             FxlmsConfig(**kwargs)
