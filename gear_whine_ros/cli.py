@@ -334,8 +334,13 @@ def _control(args: argparse.Namespace, params, transport):
     if not 0.0 <= args.control_start < args.duration:
         raise GearWhineError(f"--control-start {args.control_start!r} must be in [0, "
                              f"{args.duration:g}) s (the run's duration)")
-    return Control(FxlmsConfig(error_signal=signal, **_fxlms_options(args)), path,
-                   start_time=args.control_start)
+    # A wrong model of S is the rig's (its identification), so it comes with the
+    # parameter file's fxlms_node section, as on the graph; the controller from options.
+    section = _sections(getattr(args, "config", None)).get("fxlms_node", {})
+    model_error = {k: section[k] for k in ("path_gain_error", "path_phase_error")
+                   if k in section}
+    return Control(FxlmsConfig(error_signal=signal, **model_error, **_fxlms_options(args)),
+                   path, start_time=args.control_start)
 
 
 def _fxlms_options(args: argparse.Namespace) -> dict:
