@@ -146,7 +146,8 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--config", metavar="FILE")
     _transport_arguments(ident)
 
-    params = sub.add_parser("params", help="print every rig parameter with default and source")
+    params = sub.add_parser("params", help="print every rig and sensor parameter with default "
+                            "and source")
     params.add_argument("--format", choices=("markdown",), default="markdown")
 
     stiff = sub.add_parser("stiffness", help="write the mesh stiffness table K_m(theta_g) as CSV")
@@ -204,8 +205,11 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
 
 def _params(args: argparse.Namespace) -> int:
     from gear_whine_ros.physics.parameters import parameter_table
+    from gear_whine_ros.physics.sensors import SensorParameters
 
     print(parameter_table())
+    print("\nThe rig's sensors (plant_node too; ideal by default):\n")
+    print(parameter_table(SensorParameters))
     return 0
 
 

@@ -15,6 +15,7 @@ from gear_whine_ros.cli import TRANSPORT_CHOICES
 from gear_whine_ros.cli import main as cli_main
 from gear_whine_ros.control.secondary_path import load_secondary_path
 from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.physics.sensors import SensorParameters
 from gear_whine_ros.transport import TRANSPORTS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -183,14 +184,17 @@ def test_good_run_prints_the_summary(tmp_path: Path) -> None:
 def test_params_prints_every_parameter(capsys: pytest.CaptureFixture[str]) -> None:
     assert cli_main(["params"]) == 0
     out = capsys.readouterr().out
-    lines = out.strip().splitlines()
-    assert lines[0].startswith("| parameter | default | unit |")
-    assert set(lines[1]) <= {"|", "-"}
-    names = [f.name for f in dataclasses.fields(RigParameters)]
-    assert len(lines) == len(names) + 2
-    for name, line in zip(names, lines[2:], strict=True):
-        assert line.startswith(f"| `{name}` |"), line
-        assert line.count("|") == 7, line  # six columns
+    rig, sensors = out.strip().split("\n\nThe rig's sensors (plant_node too; ideal by "
+                                     "default):\n\n")
+    for table, cls in ((rig, RigParameters), (sensors, SensorParameters)):
+        lines = table.splitlines()
+        assert lines[0].startswith("| parameter | default | unit |")
+        assert set(lines[1]) <= {"|", "-"}
+        names = [f.name for f in dataclasses.fields(cls)]
+        assert len(lines) == len(names) + 2
+        for name, line in zip(names, lines[2:], strict=True):
+            assert line.startswith(f"| `{name}` |"), line
+            assert line.count("|") == 7, line  # six columns
 
 
 def test_simulate_with_controller_b(tmp_path: Path) -> None:
