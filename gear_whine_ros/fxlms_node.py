@@ -53,6 +53,7 @@ from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
 from gear_whine_ros.control.observer import Observer
 from gear_whine_ros.control.secondary_path import command_path_mismatch, load_secondary_path
 from gear_whine_ros.drive.drive_options import DriveOptions
+from gear_whine_ros.drive.lifecycle import ACTIVE, INACTIVE, UNCONFIGURED
 from gear_whine_ros.errors import GearWhineError, ParameterError
 from gear_whine_ros.health import ControllerState, Health, drive_health, fxlms_health
 from gear_whine_ros.physics.motor import HarmonicRipple
@@ -339,27 +340,27 @@ class FxlmsNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return self._drive_step(CanDriveSink.configure, "inactive")
+        return self._drive_step(CanDriveSink.configure, INACTIVE)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        result = self._drive_step(CanDriveSink.activate, "active")
+        result = self._drive_step(CanDriveSink.activate, ACTIVE)
         return result if result != TransitionCallbackReturn.SUCCESS else super().on_activate(
             state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        result = self._drive_step(CanDriveSink.deactivate, "inactive")
+        result = self._drive_step(CanDriveSink.deactivate, INACTIVE)
         return result if result != TransitionCallbackReturn.SUCCESS else \
             super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return self._drive_step(CanDriveSink.cleanup, "unconfigured")
+        return self._drive_step(CanDriveSink.cleanup, UNCONFIGURED)
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return self._drive_step(CanDriveSink.cleanup, "unconfigured")
+        return self._drive_step(CanDriveSink.cleanup, UNCONFIGURED)
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         # Whatever failed: the drive at zero torque, idle, the bus closed (unconfigured).
-        return self._drive_step(CanDriveSink.cleanup, "unconfigured")
+        return self._drive_step(CanDriveSink.cleanup, UNCONFIGURED)
 
     def on_clear_fault(self, request: Trigger.Request,
                        response: Trigger.Response) -> Trigger.Response:

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gear_whine_ros.drive.lifecycle import DriveStatus
+from gear_whine_ros.drive.lifecycle import UNCONFIGURED, DriveStatus
 
 OK, WARN, ERROR = 0, 1, 2
 
@@ -145,7 +145,7 @@ def drive_health(status: DriveStatus) -> Health:
     state = f"{status.lifecycle}, drive {status.drive_state}"
     if status.fault is not None:
         return Health("drive", ERROR, f"{state}: {status.fault}", kv)
-    configured = status.lifecycle != "unconfigured"
+    configured = status.lifecycle != UNCONFIGURED
     if configured and status.heartbeat_age > status.heartbeat_timeout / 2:
         return Health("drive", WARN, f"{state}: no heartbeat for "
                       f"{status.heartbeat_age:.3f} s", kv)

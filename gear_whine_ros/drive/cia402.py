@@ -325,11 +325,8 @@ class Cia402Sink(SinkLifecycle):
 
     def cleanup(self) -> None:
         """Zero torque, SWITCH ON DISABLED, the link's monitoring off, the bus shut down."""
-        if self.lifecycle == UNCONFIGURED:
+        if not self._leave():
             return
-        self.guard.zero()
-        self.lifecycle = UNCONFIGURED
-        self._update_guard()
         with contextlib.suppress(*_BUS_ERRORS):  # a bus gone: the drive's deadline zeroes it
             self._transmit(DISABLE_OPERATION, 0)
             self._transmit(DISABLE_VOLTAGE, 0)

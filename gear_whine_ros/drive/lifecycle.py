@@ -127,6 +127,16 @@ class SinkLifecycle:
     def cleanup(self) -> None:
         raise NotImplementedError
 
+    def _leave(self) -> bool:
+        """The start of a cleanup: the ripple zero at once, unconfigured; False if it
+        was unconfigured already (nothing to send, no bus)."""
+        if self.lifecycle == UNCONFIGURED:
+            return False
+        self.guard.zero()
+        self.lifecycle = UNCONFIGURED
+        self._update_guard()
+        return True
+
     def close(self) -> None:
         """The TorqueSink's end: cleanup from whatever state."""
         self.cleanup()

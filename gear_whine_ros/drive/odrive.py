@@ -207,11 +207,8 @@ class OdriveSink(SinkLifecycle):
 
     def cleanup(self) -> None:
         """Zero torque, then IDLE: the drive ends at zero ripple (also after an error)."""
-        if self.lifecycle == UNCONFIGURED:
+        if not self._leave():
             return
-        self.guard.zero()
-        self.lifecycle = UNCONFIGURED
-        self._update_guard()
         self._send_quietly(("Set_Input_Torque", {"Input_Torque": 0.0}),
                            ("Set_Axis_State", {"Axis_Requested_State": AXIS_IDLE}))
         self.bus.shutdown()

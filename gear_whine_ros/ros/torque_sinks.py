@@ -41,7 +41,7 @@ from gear_whine_ros.drive.cia402_od import EDS
 from gear_whine_ros.drive.drive_options import DriveOptions
 from gear_whine_ros.drive.emulated_cia402 import EmulatedCia402
 from gear_whine_ros.drive.emulated_odrive import EmulatedOdrive
-from gear_whine_ros.drive.lifecycle import DriveStatus
+from gear_whine_ros.drive.lifecycle import ACTIVE, DriveStatus
 from gear_whine_ros.drive.odrive import DBC, OdriveFrames, OdriveSink, load_dbc, open_bus
 from gear_whine_ros.drive.ripple_guard import RippleGuard
 from gear_whine_ros.physics.motor import HarmonicRipple
@@ -198,7 +198,7 @@ class CanDriveSink:
 
     def applying(self) -> bool:
         """The drive takes the ripple: active, no latched fault."""
-        return self.sink.lifecycle == "active" and self.sink.fault is None
+        return self.sink.lifecycle == ACTIVE and self.sink.fault is None
 
     def _close_buses(self) -> None:
         if isinstance(self.drive, EmulatedCia402):
