@@ -97,18 +97,24 @@ def _load(text: str) -> object:
 
 # ------------------------------------------------------------------ Humble
 
+def _profiles(text: str) -> list:
+    """The profiles of an offered_qos_profiles text, as both parsers read it: "" is
+    none, else YAML that must be a sequence."""
+    if not text:
+        return []
+    profiles = _load(text)
+    if not isinstance(profiles, list):
+        raise RefusedError("offered_qos_profiles is not a sequence")
+    return profiles
+
+
 def humble_qos(text: str) -> None:
     """The player's parse of offered_qos_profiles (humble):
     rosbag2_transport/src/rosbag2_transport/player.cpp (YAML::Load, then
     as<std::vector<Rosbag2QoS>>) and rosbag2_transport/src/rosbag2_transport/qos.cpp
     (convert<Rosbag2QoS>::decode, convert<rmw_time_t>::decode). An empty text is the
     default profile."""
-    if not text:
-        return
-    profiles = _load(text)
-    if not isinstance(profiles, list):
-        raise RefusedError("offered_qos_profiles is not a sequence")
-    for p in profiles:
+    for p in _profiles(text):
         for key in ("history", "reliability", "durability", "liveliness", "depth"):
             as_int(p, key)  # policies as numbers only: node["history"].as<int>()
         for key in ("deadline", "lifespan", "liveliness_lease_duration"):
@@ -174,12 +180,7 @@ def jazzy_qos_profile(p: object) -> None:
 def jazzy_qos_text(text: str) -> None:
     """qos.cpp (jazzy), to_rclcpp_qos_vector: "" is no profile, else YAML::Load and
     convert<std::vector<rclcpp::QoS>>::decode (a sequence)."""
-    if not text:
-        return
-    profiles = _load(text)
-    if not isinstance(profiles, list):
-        raise RefusedError("offered_qos_profiles is not a sequence")
-    for p in profiles:
+    for p in _profiles(text):
         jazzy_qos_profile(p)
 
 

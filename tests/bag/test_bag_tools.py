@@ -208,15 +208,21 @@ def test_repair_skips_a_damaged_chunk_and_keeps_the_chunks_after_it(bag: Path,
     assert _independent_count(damaged / "rig.mcap") == (len(repaired.data), len(repaired.data))
 
 
-def test_indexes_are_checked_against_the_data_without_crcs(tmp_path: Path) -> None:
-    # rosbags' own writer computes no CRCs: the indexes must still agree with the data.
-    plain = tmp_path / "plain"
-    with Writer(plain, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+def _plain_bag(plain: Path, version: int) -> Path:
+    """A bag of rosbags' own writer (no CRCs): 1000 strings of 3000 bytes, several chunks
+    of 1 MiB, on /chatter."""
+    with Writer(plain, version=version, storage_plugin=StoragePlugin.MCAP) as w:
         conn = w.add_connection("/chatter", "std_msgs/msg/String", typestore=TYPESTORE)
         raw = TYPESTORE.serialize_cdr(TYPESTORE.types["std_msgs/msg/String"](data="x" * 3000),
                                       "std_msgs/msg/String")
-        for k in range(1000):  # several chunks of 1 MiB
+        for k in range(1000):
             w.write(conn, k, raw)
+    return plain
+
+
+def test_indexes_are_checked_against_the_data_without_crcs(tmp_path: Path) -> None:
+    # rosbags' own writer computes no CRCs: the indexes must still agree with the data.
+    plain = _plain_bag(tmp_path / "plain", version=9)
     m = read_mcap(plain / "plain.mcap")
     assert len(m.chunks) >= 2
     data = (plain / "plain.mcap").read_bytes()
@@ -301,13 +307,7 @@ def test_a_damaged_definition_before_the_first_chunk_is_repaired_from_its_copies
 def test_repair_refuses_definitions_that_nothing_can_check(tmp_path: Path) -> None:
     """rosbags' own writer computes no CRCs and defines its channels once, in the first
     chunk: cut before its summary, nothing tells whether that definition is intact."""
-    plain = tmp_path / "plain"
-    with Writer(plain, version=8, storage_plugin=StoragePlugin.MCAP) as w:
-        conn = w.add_connection("/chatter", "std_msgs/msg/String", typestore=TYPESTORE)
-        raw = TYPESTORE.serialize_cdr(TYPESTORE.types["std_msgs/msg/String"](data="x" * 3000),
-                                      "std_msgs/msg/String")
-        for k in range(1000):  # several chunks of 1 MiB
-            w.write(conn, k, raw)
+    plain = _plain_bag(tmp_path / "plain", version=8)
     m = read_mcap(plain / "plain.mcap")
     data = (plain / "plain.mcap").read_bytes()
     (plain / "plain.mcap").write_bytes(data[: m.chunks[2].start])
