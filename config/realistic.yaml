@@ -3,7 +3,10 @@
 #   gear-whine rig --controller B --duration 2 --out runs/real --params config/realistic.yaml
 #   gear-whine simulate --controller B --duration 2 --config config/realistic.yaml
 # Every value: its unit and the class of device or the reference it stands for
-# (gear_whine_ros/physics/sensors.py documents each parameter).
+# (gear_whine_ros/physics/sensors.py and inverter.py document each parameter).
+# The secondary path changes with the inverter: identify the tables on this rig first,
+#   gear-whine identify --config config/realistic.yaml --error all --out DIR
+# and run with --secondary-path DIR/secondary_path_harmonic_<signal>.csv.
 /**/plant_node:
   ros__parameters:
     # Encoders: a sin/cos encoder of 2048 lines interpolated to 20 bits per revolution
@@ -26,10 +29,18 @@
     accelerometer_range: 490.0          # [m/s^2] 50 g
     adc_bits: 24                        # [bits] a vibration DAQ's delta-sigma ADC
     noise_seed: 1
+    # The drive: a traction inverter switching at 10 kHz. Its current loop closes at
+    # 1.5 kHz (first order, IMC-tuned PI: Harnefors & Nee 1998), computation and PWM
+    # delay 1.5 switching periods (Bae & Sul 2003), the rig motor's peak torque 100 N m
+    # (the steady torque is 29 N m), a 16-bit torque reference over +-327 N m.
+    current_loop_bandwidth: 1500.0      # [Hz]
+    inverter_delay: 1.5e-04             # [s] 13 physics steps of 11.1 us
+    torque_limit: 100.0                 # [N m]
+    torque_resolution: 0.01             # [N m]
 /**/fxlms_node:
   ros__parameters:
-    # The secondary path as a real identification gets it: 10 % in gain and 10 deg in
-    # phase off at every order (chirp H1 on a noisy rig; chosen, within the 90 deg the
-    # FxLMS tolerates).
+    # The model of the secondary path 10 % in gain and 10 deg in phase off at every
+    # order (a table identified at another operating point or temperature; chosen,
+    # within the 90 deg the FxLMS tolerates).
     path_gain_error: 1.1
     path_phase_error: 10.0

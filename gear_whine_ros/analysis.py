@@ -13,6 +13,7 @@ switched on (the first non-zero torque ripple) and 0.5 s after the start.
 
 from __future__ import annotations
 
+import itertools
 import math
 import warnings
 from dataclasses import dataclass
@@ -171,6 +172,85 @@ def order_amplitudes(theta_gear: np.ndarray, x: np.ndarray, teeth_gear: int,
     stop = int(np.argmin(np.abs(theta_gear - end)))
     xs = x[:stop] - np.mean(x[:stop])
     return np.abs(_phasors(theta_gear[:stop], xs, teeth_gear, orders))
+
+
+@dataclass(frozen=True)
+class OrderLevels:
+    """Averaged order levels of a noisy signal (order_levels): amplitudes [unit]."""
+
+    measured: np.ndarray  # RMS-averaged amplitude at each order, noise included
+    floor: float  # the noise's RMS amplitude in an order bin, from the bins between
+    segments: int
+
+    def level(self, floor: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Each order's own amplitude sqrt(measured^2 - floor^2), and whether it is at
+        the floor (not above it: then the floor is returned, a bound). floor: another
+        record's (the uncontrolled run's), default this one's."""
+        floor = self.floor if floor is None else floor
+        own = np.sqrt(np.maximum(self.measured**2 - floor**2, 0.0))
+        at_floor = own <= floor
+        return np.where(at_floor, floor, own), at_floor
+
+
+def order_levels(theta_gear: np.ndarray, x: np.ndarray, teeth_gear: int,
+                 orders: tuple[int, ...] = ORDERS, segment_periods: int = 20) -> OrderLevels:
+    """Order levels averaged over segments, and the noise floor of an order bin.
+
+    The record is cut into consecutive segments of `segment_periods` whole mesh periods
+    (by the encoder angle); in each, the phasors at the orders and at the bins between
+    them (multiples of 1 / segment_periods of the mesh order, at least a quarter order
+    from any whole order) by order_amplitudes' demodulation, Hann-weighted over the
+    segment: the mesh's strong higher orders (K_m's steps reach order 40 and more) would
+    leak into the bins between through the rectangular window's -13 dB sidelobes when a
+    segment does not end exactly on a period; Hann's fall at 18 dB per octave keeps them
+    60 dB down five bins away. Powers are averaged over the segments (an order
+    analyser's RMS averaging). The floor is the median over the bins between of their
+    mean power: white noise fills every bin alike, and the median ignores the few
+    tones a controller may put between the orders. OrderLevels.level then takes the
+    floor out: a residual cancelled into the noise reads "at the floor", the same for
+    any draw of the noise, rather than a random small number.
+    """
+    steps = np.arange(1, round((max(orders) + 0.5) * segment_periods) + 1) / segment_periods
+    between = steps[np.abs(steps - np.round(steps)) >= 0.25 - 1e-9]
+    bins = np.concatenate([np.asarray(orders, dtype=float), between])
+    power, count = _averaged_powers(theta_gear, x, teeth_gear, bins, segment_periods)
+    return OrderLevels(np.sqrt(power[: len(orders)]),
+                       math.sqrt(float(np.median(power[len(orders) :]))), count)
+
+
+def order_spectrum(theta_gear: np.ndarray, x: np.ndarray, teeth_gear: int,
+                   max_order: float = 4.0, segment_periods: int = 20
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The averaged order spectrum: orders k / segment_periods up to max_order and their
+    RMS-averaged amplitudes [unit], as order_levels computes them."""
+    bins = np.arange(1, round(max_order * segment_periods) + 1) / segment_periods
+    power, _ = _averaged_powers(theta_gear, x, teeth_gear, bins, segment_periods)
+    return bins, np.sqrt(power)
+
+
+def _averaged_powers(theta_gear: np.ndarray, x: np.ndarray, teeth_gear: int,
+                     bins: np.ndarray, segment_periods: int) -> tuple[np.ndarray, int]:
+    """Mean |phasor|^2 at each order bin over Hann-weighted segments of whole periods."""
+    if segment_periods < 4:
+        raise ValueError("a segment needs at least 4 mesh periods (bins between orders)")
+    per_segment = segment_periods * 2 * math.pi / teeth_gear
+    count = math.floor((theta_gear[-1] - theta_gear[0]) / per_segment)
+    if count < 1:
+        raise ValueError(f"the record holds less than one segment of {segment_periods} "
+                         "mesh periods")
+    bounds = np.searchsorted(theta_gear, theta_gear[0] + np.arange(count + 1) * per_segment)
+    power = np.zeros(len(bins))
+    for lo, hi in itertools.pairwise(bounds):
+        seg = x[lo:hi] - np.mean(x[lo:hi])
+        weights = np.hanning(len(seg) + 2)[1:-1]  # zero just outside the segment
+        seg = seg * weights / np.mean(weights)  # an order's amplitude stays its amplitude
+        power += np.abs(_phasors_at(teeth_gear * theta_gear[lo:hi], seg, bins)) ** 2
+    return power / count, count
+
+
+def _phasors_at(phase: np.ndarray, x: np.ndarray, orders: np.ndarray) -> np.ndarray:
+    """(2 / N) sum x_k exp(-j h phase_k) for each (real) order h."""
+    return 2.0 / len(x) * (np.exp(-1j * np.outer(orders, phase)) @ x)
 
 
 def _phasors(theta_gear: np.ndarray, x: np.ndarray, teeth_gear: int,

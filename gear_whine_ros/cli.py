@@ -106,6 +106,17 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", metavar="DIR", required=True, help="new or empty directory")
     rep.add_argument("--config", metavar="FILE")
 
+    rob = sub.add_parser("robustness", help="what each non-ideality of a real rig costs "
+                         "A, B, C", description="Run A, B and C on the ideal rig, on each "
+                         "non-ideality of a preset alone and on the whole preset, sweep "
+                         "encoder resolution, accelerometer noise and the secondary "
+                         "path's phase error; write DIR/report.md and DIR/figures.")
+    rob.add_argument("--out", metavar="DIR", required=True, help="new or empty directory")
+    rob.add_argument("--preset", metavar="FILE",
+                     help="the rig's parameter file (default config/realistic.yaml)")
+    rob.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                     help="processes running the cases (default: 2, or 1 on one CPU)")
+
     rig = sub.add_parser("rig", help="the ROS 2 node graph as processes, recorded, analysed",
                          description="Start plant_node, pid_node, fxlms_node (with a "
                                      "controller) and recorder_node as separate processes "
@@ -204,18 +215,22 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
 
 
 def _params(args: argparse.Namespace) -> int:
+    from gear_whine_ros.physics.inverter import InverterParameters
     from gear_whine_ros.physics.parameters import parameter_table
     from gear_whine_ros.physics.sensors import SensorParameters
 
     print(parameter_table())
     print("\nThe rig's sensors (plant_node too; ideal by default):\n")
     print(parameter_table(SensorParameters))
+    print("\nThe drive's inverter (plant_node too; ideal by default):\n")
+    print(parameter_table(InverterParameters))
     return 0
 
 
 def _dispatch(args: argparse.Namespace) -> int:
     commands = {"simulate": _simulate, "params": _params, "stiffness": _stiffness,
                 "identify": _identify, "analyze": _analyze, "reproduce": _reproduce,
+                "robustness": _robustness,
                 "rig": _rig, "whatif": _whatif}
     commands.update(cli_bags.COMMANDS)
     return commands[args.command](args)  # argparse only lets known commands through
@@ -255,11 +270,15 @@ def _load(config: str | None, overrides: dict[str, float]):
     return params, PidGains.from_mapping(_pick(sections["pid_node"], PidGains), origin=origin)
 
 
-def _sensors(config: str | None):
-    """The rig's sensors from the parameter file's plant section (default ideal)."""
+def _hardware(config: str | None) -> dict:
+    """The rig's sensors and inverter from the parameter file's plant section (default
+    ideal), as the keyword arguments of simulate and identify."""
+    from gear_whine_ros.physics.inverter import InverterParameters
     from gear_whine_ros.physics.sensors import SensorParameters
 
-    return SensorParameters(**_pick(_sections(config)["plant_node"], SensorParameters))
+    plant = _sections(config)["plant_node"]
+    return {"sensors": SensorParameters(**_pick(plant, SensorParameters)),
+            "inverter": InverterParameters(**_pick(plant, InverterParameters))}
 
 
 def _transport(args: argparse.Namespace):
@@ -286,12 +305,11 @@ def _simulate(args: argparse.Namespace) -> int:
     params, gains = _load(args.config, overrides)
     transport = _transport(args)
     control = _control(args, params, transport)
-    sensors = _sensors(args.config)
+    hardware = _hardware(args.config)
     if args.out is not None:
         check_output_dir(args.out)  # refuse before spending minutes simulating
     result = simulate(params, args.duration, gains, out=args.out, progress=not args.quiet,
-                      keep_rows=False, control=control, transport=transport,
-                      sensors=sensors)
+                      keep_rows=False, control=control, transport=transport, **hardware)
     print(format_summary(result.summary()))
     print(f"transport               {_describe(transport)}")
     if result.controller is not None:
@@ -326,7 +344,7 @@ def _control(args: argparse.Namespace, params, transport):
         return None
     from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
     from gear_whine_ros.control.secondary_path import load_secondary_path
-    from gear_whine_ros.identification import OPERATING_POINT
+    from gear_whine_ros.identification import OPERATING_POINT, inverter_mismatch
     from gear_whine_ros.resources import secondary_path_file
     from gear_whine_ros.simulate import Control
 
@@ -335,6 +353,8 @@ def _control(args: argparse.Namespace, params, transport):
     path = load_secondary_path(table)
     _warn_operating_point(table, {k: getattr(params, k) for k in OPERATING_POINT})
     _warn_command_path(table, transport.blocks)
+    if (message := inverter_mismatch(table, _hardware(args.config)["inverter"])) is not None:
+        warnings.warn(message, stacklevel=2)
     if not 0.0 <= args.control_start < args.duration:
         raise GearWhineError(f"--control-start {args.control_start!r} must be in [0, "
                              f"{args.duration:g}) s (the run's duration)")
@@ -444,6 +464,23 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _robustness(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from gear_whine_ros.robustness import load_preset, run_robustness
+    from gear_whine_ros.robustness_report import write
+
+    if not 1 <= args.workers <= 64:
+        raise GearWhineError(f"--workers {args.workers}: must be 1-64")
+    preset = load_preset(Path(args.preset) if args.preset else None)
+    study = run_robustness(Path(args.out), preset, workers=args.workers,
+                           log=lambda line: print(line, flush=True))
+    path = write(study, Path(args.out))
+    print(path.read_text())
+    print(f"report {path}; wall time {study.wall_time:.1f} s")
+    return 0
+
+
 def _analyze(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -479,16 +516,18 @@ def _identify(args: argparse.Namespace) -> int:
     if args.error != "all" and not (out.parent if str(out.parent) else Path(".")).is_dir():
         raise InputFileError(f"--out {out}: parent directory does not exist")
     settings = ChirpSettings()
-    paths = identify(params, gains, settings, signals, transport)
+    hardware = _hardware(args.config)
+    paths = identify(params, gains, settings, signals, transport, **hardware)
     for name, path in paths.items():
         file = (secondary_path_file(name, transport.blocks, out) if args.error == "all"
                 else out)
-        path.save(file, comment=describe(params, settings, transport))
+        path.save(file, comment=describe(params, settings, transport, **hardware))
         print(f"{name} -> {file}")
         for h in (1, 2, 3):
             f = h * params.mesh_frequency
             s = path(f)
-            dwell = sine_dwell(params, name, h, gains=gains, transport=transport)
+            dwell = sine_dwell(params, name, h, gains=gains, transport=transport,
+                               **hardware)
             i = int(abs(path.frequency - f).argmin())
             print(f"  order {h} ({f:g} Hz): |S| {abs(s):.5g}, "
                   f"{math.degrees(cmath.phase(s)):7.2f} deg, coherence {path.coherence[i]:.4f}; "

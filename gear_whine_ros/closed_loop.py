@@ -8,7 +8,8 @@ same compiled updates their Python classes use (control.pid, control.fxlms).
 Timing of tick k: the plant integrates one period under M_d = T_s + y held from the
 previous tick, samples its sensors into rows[k]; the PID answers T_s (steady[k]) and
 the FxLMS y (ripple[k]), plus an optional injected torque extra[k] (identification),
-all applied over the next period.
+all commanded over the next period; drive[k] is the M_d the inverter applies from t_k on
+(T_s + y with the ideal motor).
 """
 
 from __future__ import annotations
@@ -37,13 +38,15 @@ def run_loop(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_l: float,
              fx_s: np.ndarray, error_col: int, enable_at: int, first_tick: int,
              hold: np.ndarray, extra: np.ndarray, rows: np.ndarray, steady: np.ndarray,
              ripple: np.ndarray, weights: np.ndarray, sensors_on: bool, sen_c: np.ndarray,
-             sen_s: np.ndarray, noise: np.ndarray) -> int:
+             sen_s: np.ndarray, noise: np.ndarray, mc: np.ndarray, ms: np.ndarray,
+             drive: np.ndarray) -> int:
     """len(rows) ticks of plant + PID + FxLMS (see the module docstring for the timing);
     with `sensors_on` each row goes through the sensors (physics.sensors) first."""
     taken = 0
     for k in range(rows.shape[0]):
         command = pid_s[S_OUTPUT] + hold[0]
-        taken += kn.sample_period(y, daq, steps, h, command, m_l, p, kx, kc, kz, work, rows[k])
+        taken += kn.sample_period(y, daq, steps, h, command, m_l, p, kx, kc, kz, work, rows[k],
+                                  mc, ms)
         if sensors_on:
             measure_rows(sen_c, sen_s, noise[k : k + 1], rows[k : k + 1])
         row = rows[k]
@@ -54,6 +57,7 @@ def run_loop(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_l: float,
                            row[kn.O_VEL + 1], row[error_col]) + extra[k]
         ripple[k] = y_k
         hold[0] = y_k
+        drive[k] = kn.motor_torque_now(mc, ms, steady[k] + y_k)
         for i in range(fx_w.shape[0]):
             weights[k, i] = fx_w[i]
     return taken
@@ -81,9 +85,12 @@ class ClosedLoop:
         self.hold = np.zeros(1)
 
     def run(self, rows: np.ndarray, steady: np.ndarray, ripple: np.ndarray,
-            weights: np.ndarray | None = None, extra: np.ndarray | None = None) -> None:
-        """Advance len(rows) ticks, filling rows, steady, ripple (and weights) in place."""
+            weights: np.ndarray | None = None, extra: np.ndarray | None = None,
+            drive: np.ndarray | None = None) -> None:
+        """Advance len(rows) ticks, filling rows, steady, ripple (and weights, drive) in
+        place."""
         n = len(rows)
+        drive = np.zeros(n) if drive is None else drive
         extra = np.zeros(n) if extra is None else np.ascontiguousarray(extra, dtype=float)
         if weights is None:
             weights = np.zeros((n, len(self.fxlms.weights)))
@@ -97,7 +104,8 @@ class ClosedLoop:
             pl.kz, pl.work, self.pid.coefficients, self.pid.state, f.coefficients,
             f.harmonics, f.table_f, f.table_re, f.table_im, f.weights, f.status,
             self.error_column, self.enable_tick, pl.ticks, self.hold, extra, rows, steady,
-            ripple, weights, on, sensors.coefficients, sensors.state, noise,
+            ripple, weights, on, sensors.coefficients, sensors.state, noise, pl.motor_c,
+            pl.motor_s, drive,
         )
         pl.ticks += n
         pl.check_finite()

@@ -30,6 +30,7 @@ from gear_whine_ros.resources import config_dir
 if TYPE_CHECKING:
     from gear_whine_ros.control.fxlms import FxlmsConfig
     from gear_whine_ros.control.pid import PidGains
+    from gear_whine_ros.physics.inverter import InverterParameters
     from gear_whine_ros.physics.parameters import RigParameters
     from gear_whine_ros.physics.sensors import SensorParameters
     from gear_whine_ros.plant_options import PlantOptions
@@ -82,7 +83,8 @@ FXLMS = NodeSpec("fxlms_node", "gear_whine_ros.fxlms_node", FXLMS_NODE_OPTIONS,
                  (("drive.", "drive.drive_options:DriveOptions"),))
 PLANT = NodeSpec("plant_node", "gear_whine_ros.plant_node",
                  classes=(RIG, "plant_options:PlantOptions", TRANSPORT,
-                          "physics.sensors:SensorParameters"))
+                          "physics.sensors:SensorParameters",
+                          "physics.inverter:InverterParameters"))
 # The optional live view; its parameters are foxglove_bridge.FoxgloveOptions' fields,
 # spelled out so that reading the graph does not load the Foxglove SDK.
 FOXGLOVE = NodeSpec("foxglove_node", "gear_whine_ros.foxglove_node",
@@ -205,12 +207,14 @@ class GraphSetup:
     fxlms: FxlmsConfig | None
     fxlms_options: dict[str, Any]
     sensors: SensorParameters
+    inverter: InverterParameters
 
 
 def validate(controller: str, params: dict[str, dict[str, Any]]) -> GraphSetup:
     """Build every node's parameter objects, so a bad value fails before any node starts."""
     from gear_whine_ros.control.fxlms import FxlmsConfig
     from gear_whine_ros.control.pid import PidGains, check_loop_rate
+    from gear_whine_ros.physics.inverter import InverterParameters
     from gear_whine_ros.physics.parameters import RigParameters
     from gear_whine_ros.physics.sensors import SensorParameters
     from gear_whine_ros.plant_options import PlantOptions
@@ -231,6 +235,7 @@ def validate(controller: str, params: dict[str, dict[str, Any]]) -> GraphSetup:
                 raise ParameterError(f"{node} and plant_node disagree on the parameter(s) "
                                      f"{', '.join(differs)}: put them under '/**'")
     sensors = SensorParameters(**_pick(plant, SensorParameters))
+    inverter = InverterParameters(**_pick(plant, InverterParameters))
     options = PlantOptions.from_mapping(_pick(plant, PlantOptions), origin="plant_node")
     options.check_recorder_window(transport.control_block)
     for node, fxlms in (("plant_node", options.fxlms),
@@ -247,4 +252,4 @@ def validate(controller: str, params: dict[str, dict[str, Any]]) -> GraphSetup:
             values["harmonics"] = tuple(values["harmonics"])
         fxlms = FxlmsConfig(**values)
     extra = {k: v for k, v in params["fxlms_node"].items() if k in FXLMS_NODE_OPTIONS}
-    return GraphSetup(rig, options, transport, gains, fxlms, extra, sensors)
+    return GraphSetup(rig, options, transport, gains, fxlms, extra, sensors, inverter)

@@ -21,6 +21,7 @@ phase (the FxLMS with fixed weights), demodulated by the same phase.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,7 +34,9 @@ from gear_whine_ros.control.pid import PidGains
 from gear_whine_ros.control.secondary_path import COMMAND_PATH, SecondaryPath
 from gear_whine_ros.errors import InputFileError, read_text_file
 from gear_whine_ros.physics import kernel as kn
+from gear_whine_ros.physics.inverter import InverterParameters
 from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.physics.sensors import SensorParameters
 from gear_whine_ros.simulate import Control, simulate
 from gear_whine_ros.transport import Transport
 
@@ -64,17 +67,24 @@ def chirp(settings: ChirpSettings, rate: float) -> np.ndarray:
 def identify(params: RigParameters, gains: PidGains | None = None,
              settings: ChirpSettings | None = None,
              signals: tuple[str, ...] = tuple(ERROR_COLUMNS),
-             transport: Transport | None = None) -> dict[str, SecondaryPath]:
+             transport: Transport | None = None, sensors: SensorParameters | None = None,
+             inverter: InverterParameters | None = None) -> dict[str, SecondaryPath]:
     """S(f) from the ripple to each error signal, by H1 with coherence (see the module
-    docstring for the command path each transport has)."""
+    docstring for the command path each transport has), on the rig with these sensors
+    and this inverter (default ideal). The subtracted run without the chirp draws other
+    sensor noise (the next seed): only the rig's own vibration is deterministic."""
     settings = settings or ChirpSettings()
     transport = transport or Transport()
+    sensors = sensors or SensorParameters()
     rate = params.sensor_rate
     per_tick = params.substeps if transport.blocks else 1
     u = chirp(settings, rate * per_tick)
     duration = len(u) / (rate * per_tick)
-    base = simulate(params, duration, gains, progress=False, transport=transport)
-    run = simulate(params, duration, gains, progress=False, injection=u, transport=transport)
+    other = _other_noise(sensors)
+    base = simulate(params, duration, gains, progress=False, transport=transport,
+                    sensors=other, inverter=inverter)
+    run = simulate(params, duration, gains, progress=False, injection=u, transport=transport,
+                   sensors=sensors, inverter=inverter)
     sweep = slice(round(settings.warmup * rate), None)
     x = run.torque_ripple[sweep]
     nperseg = round(rate / settings.resolution)
@@ -95,12 +105,19 @@ def identify(params: RigParameters, gains: PidGains | None = None,
     return paths
 
 
+def _other_noise(sensors: SensorParameters) -> SensorParameters:
+    """The same sensors drawing other noise (the next seed)."""
+    return dataclasses.replace(sensors, noise_seed=(sensors.noise_seed + 1) % 2**31)
+
+
 def sine_dwell(params: RigParameters, error_signal: str, harmonic: int,
                amplitude: float = 1.0, gains: PidGains | None = None,
                settle: float = 0.3, periods: int = 100,
-               transport: Transport | None = None) -> complex:
+               transport: Transport | None = None, sensors: SensorParameters | None = None,
+               inverter: InverterParameters | None = None) -> complex:
     """S at harmonic h of the mesh order by a dwell locked to the encoder's mesh phase."""
     transport = transport or Transport()
+    sensors = sensors or SensorParameters()
     rate = params.sensor_rate
     order_hz = harmonic * params.mesh_frequency
     flat = SecondaryPath(np.array([0.0, 2.0 * order_hz]), np.ones(2, dtype=complex),
@@ -108,13 +125,14 @@ def sine_dwell(params: RigParameters, error_signal: str, harmonic: int,
     config = FxlmsConfig(error_signal=error_signal, harmonics=(harmonic,),
                          output_limit=10.0 * amplitude)
     duration = settle + periods / params.mesh_frequency
-    base = simulate(params, duration, gains, progress=False, transport=transport)
+    base = simulate(params, duration, gains, progress=False, transport=transport,
+                    sensors=_other_noise(sensors), inverter=inverter)
     # The FxLMS with fixed weights (w_cos = A): exactly A cos(h phi) from the encoder,
     # sampled per tick (samples) or synthesised by the motor (blocks).
     control = Control(config, flat, start_time=0.0, initial_weights=(amplitude, 0.0),
                       adapt=False)
     dwell = simulate(params, duration, gains, progress=False, control=control,
-                     transport=transport)
+                     transport=transport, sensors=sensors, inverter=inverter)
     col = ERROR_COLUMNS[error_signal]
     n = round(periods * rate / params.mesh_frequency)
     diff = (dwell.rows[:, col] - base.rows[:, col])[-n:]
@@ -132,7 +150,6 @@ def error_signal_of(controller: str) -> str:
         raise ValueError(f"controller {controller!r} is not one of A, B, C") from None
 
 
-
 # Parameters recorded in a table's header: a run at another operating point should
 # identify its own table (the CLI warns when they differ).
 OPERATING_POINT = ("mesh_frequency", "load_torque", "sensor_rate", "time_step")
@@ -146,16 +163,41 @@ def _command_path(transport: Transport) -> str:
 
 
 def describe(params: RigParameters, settings: ChirpSettings,
-             transport: Transport | None = None) -> str:
+             transport: Transport | None = None, sensors: SensorParameters | None = None,
+             inverter: InverterParameters | None = None) -> str:
     """Header lines of a table file: how and where it was identified."""
     transport = transport or Transport()
     point = ", ".join(f"{name}: {getattr(params, name)!r}" for name in OPERATING_POINT)
+    rig = [f"{line}\n" for line in (_rig_line("sensors", sensors),
+                                      _rig_line("inverter", inverter)) if line]
     return (f"identified by gear-whine identify: H1 from a linear chirp "
             f"{settings.f_low:g}-{settings.f_high:g} Hz, {settings.amplitude:g} N m, "
             f"{settings.sweep_time:g} s, Welch {settings.resolution:g} Hz, baseline subtracted\n"
             f"operating point: {point}\n"
             f"command path: {_command_path(transport)}\n"
-            "unit: error signal unit per N m of torque-ripple command")
+            + "".join(rig)
+            + "unit: error signal unit per N m of torque-ripple command")
+
+
+def _rig_line(what: str, values: SensorParameters | InverterParameters | None) -> str:
+    """The header line naming a non-ideal rig's parameters ('' when ideal)."""
+    if values is None or values.ideal:
+        return ""
+    changed = (f"{f.name}: {getattr(values, f.name)!r}" for f in dataclasses.fields(values)
+               if getattr(values, f.name) != f.default)
+    return f"{what}: {', '.join(changed)}"
+
+
+def inverter_mismatch(path: str, inverter: InverterParameters) -> str | None:
+    """Why a table does not hold this inverter's path (None if it does): the inverter's
+    delay and current loop are part of the secondary path."""
+    lines = read_text_file(Path(path), "secondary path").splitlines()
+    recorded = next((line[2:] for line in lines if line.startswith("# inverter:")), "")
+    if recorded == _rig_line("inverter", inverter):
+        return None
+    return (f"secondary path {path} was identified with another inverter "
+            f"({recorded or 'ideal'}; run: {_rig_line('inverter', inverter) or 'ideal'}): "
+            "identify one on this rig (gear-whine identify --config FILE)")
 
 
 def operating_point_of(path: str) -> dict[str, float]:

@@ -10,7 +10,10 @@ Transport (transport.py; parameters `transport`, `block_size`, shared by the gra
   recorder's /rig/record_block); the per-sample topics go out at `monitor_rate` for ROS tools.
 * samples: every tick goes out as a sensor block of one sample (and on the per-sample
   topics, to whoever subscribes), the PID and the FxLMS answer it, and M_d = T_s + y
-  is applied over the next period (the paper's timing).
+  is commanded over the next period (the paper's timing).
+
+The commands reach the rig through the inverter (physics.inverter, ideal by default);
+/drive/torque is what it applies.
 
 Either way the record rows go out in batches (ros.plant_outputs.RECORD_BATCH).
 
@@ -46,6 +49,7 @@ from std_msgs.msg import Float64MultiArray, Int64
 from gear_whine_ros.command_gate import CommandGate
 from gear_whine_ros.errors import GraphError, InputFileError
 from gear_whine_ros.health import Health, commands_health, timing_health
+from gear_whine_ros.physics.inverter import InverterParameters
 from gear_whine_ros.physics.motor import HarmonicRipple, HeldRipple, MotorCommand
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import Plant
@@ -89,7 +93,8 @@ class PlantNode(Node):
         self.options = declare(self, PlantOptions)
         self.transport = declare(self, Transport)
         sensors = declare(self, SensorParameters)
-        self.plant = Plant(self.rig, sensors=sensors)
+        inverter = declare(self, InverterParameters)
+        self.plant = Plant(self.rig, sensors=sensors, inverter=inverter)
         self.plant.reset()
         warm = Plant(self.rig)  # compile before appearing on the graph (pid_node)
         warm.step_row(0.0)
@@ -260,8 +265,9 @@ class PlantNode(Node):
             steady = self.gate.value(STEADY)
             ripple = self.gate.value(RIPPLE) if self.options.fxlms else 0.0
             command = self.gate.total()
-            self.outputs.torque(stamp, command)
-            self.outputs.gather(k * self.plant.period, row, steady, ripple, command)
+            applied = self.plant.drive_torque_now(command)  # through the inverter
+            self.outputs.torque(stamp, applied)
+            self.outputs.gather(k * self.plant.period, row, steady, ripple, applied)
             self.ticks = k
             if self.options.recorder and stamp - self.progress > window:
                 self.wait_for_recorder(spin, stopped, stamp - window)
@@ -341,8 +347,9 @@ class PlantNode(Node):
                 command = self.latest.apply(stamp)  # the M_d applied from t_k on
                 self.log_messages(self.latest.take_messages())
                 if k > 0:
-                    self.outputs.torque(stamp, command)
-                    self.outputs.gather(k * period, row, *self.held_torques(), command)
+                    applied = self.plant.drive_torque_now(command)
+                    self.outputs.torque(stamp, applied)
+                    self.outputs.gather(k * period, row, *self.held_torques(), applied)
                 age = self.command_age(stamp)
                 k += 1
                 row = self.plant.step_row(command)
@@ -360,9 +367,9 @@ class PlantNode(Node):
                     self.publish_timing()
         if k > 0:  # the command for the last tick, so every topic has one per tick
             self.drain(spin)
-            command = self.latest.apply(self.stamp(k))
-            self.outputs.torque(self.stamp(k), command)
-            self.outputs.gather(k * period, row, *self.held_torques(), command)
+            applied = self.plant.drive_torque_now(self.latest.apply(self.stamp(k)))
+            self.outputs.torque(self.stamp(k), applied)
+            self.outputs.gather(k * period, row, *self.held_torques(), applied)
 
     def held_torques(self) -> tuple[float, float]:
         """Realtime samples: (T_s, y) of the last apply."""

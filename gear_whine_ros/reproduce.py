@@ -27,6 +27,8 @@ from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
 from gear_whine_ros.errors import InputFileError
 from gear_whine_ros.identification import ChirpSettings, describe, identify, sine_dwell
 from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.robustness import OWN, WHINE, Robustness, load_preset, measure
+from gear_whine_ros.robustness_report import cell
 from gear_whine_ros.simulate import Control, simulate
 from gear_whine_ros.transport import Transport
 from gear_whine_ros.whatif import residual_envelope, settled
@@ -58,6 +60,7 @@ class Study:
     wall_time: float
     run_wall_times: dict[str, float]
     transports: TransportComparison | None = None
+    beyond: Robustness | None = None  # the realistic rig (config/realistic.yaml)
 
     def attenuation(self, run: str, label: str) -> np.ndarray:
         """Attenuation [dB] at orders 1-3 of a signal, baseline over controlled."""
@@ -134,8 +137,11 @@ def run_study(out: Path, params: RigParameters | None = None,
     blocks, _ = _runs(params, harmonic, duration, out / "bags" / "blocks", BLOCKS, log)
     comparison = compare_transports({STUDY.transport: data, BLOCKS.transport: blocks},
                                     window)
+    log("beyond the paper: the realistic rig of config/realistic.yaml")
+    preset = load_preset()
+    beyond = measure({"cases": [preset]}, preset, params, log=lambda *_: None)
     return Study(params, results, data, dwell_check, time.perf_counter() - start, walls,
-                 comparison)
+                 comparison, beyond)
 
 
 def _runs(params: RigParameters, paths: dict, duration: float, bags: Path,
@@ -270,8 +276,34 @@ def report(study: Study) -> str:
               "`figures/A|B|C/time.png` (TE, F_N, torque ripple with K_m, friction loss; "
               "Figs. 6, 7-9 e-f, 10 b/d/f).", "", "## Against the paper's findings", ""]
     lines += [f"{i}. {text}" for i, text in enumerate(findings(s), start=1)]
+    if s.beyond is not None:
+        lines += ["", *beyond_the_paper(s.beyond)]
     lines += ["", f"Wall time of the study: {s.wall_time:.1f} s."]
     return "\n".join(lines) + "\n"
+
+
+def beyond_the_paper(rig: Robustness) -> list[str]:
+    """The realistic rig's row: what the controllers keep with real sensors and drive."""
+    return [
+        "## Beyond the paper: a realistic rig",
+        "",
+        "The same controllers on config/realistic.yaml's rig: a 20-bit sin/cos encoder, "
+        "IEPE accelerometers of 50 ug/sqrt(Hz), angular accelerometers, a 24-bit DAQ, an "
+        "inverter with a 1.5 kHz current loop and 150 us of delay, the tables identified "
+        "on that rig and then 10 % / 10 deg off. Block transport, 4 s runs measured over "
+        "1.5-4 s by averaged order levels with the noise floor taken out (>=: the "
+        "residual is at the sensors' floor, the attenuation a bound):",
+        "",
+        "| controller | own error | attenuation [dB], orders 1 / 2 / 3 | y_g'' [dB] |",
+        "|---|---|---|---|",
+        *(f"| {c} | `{OWN[c]}` | {cell(rig, 'preset', c, OWN[c])} | "
+          f"{cell(rig, 'preset', c, WHINE)} |" for c in CONTROLLERS),
+        "",
+        "What limits them is the sensors' noise floor, not the controller: the paper's "
+        "60-140 dB become what the instrumentation can show. `gear-whine robustness` "
+        "takes the non-idealities one by one, sweeps encoder resolution, accelerometer "
+        "noise and the secondary path's phase error.",
+    ]
 
 
 def transport_table(c: TransportComparison, window: tuple[float, float]) -> list[str]:

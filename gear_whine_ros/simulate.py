@@ -4,7 +4,8 @@ Timing of one tick k (sample instant t_k = k T, k = 1..N): the plant has integra
 [t_(k-1), t_k] under the drive torque commanded at t_(k-1) and samples its sensors
 at t_k; the controllers answer with the commands for [t_k, t_(k+1)), stamped t_k.
 So every topic has one message per tick, and /drive/torque at t_k is the M_d applied
-from t_k on (M_d = T_s + y exactly). The ROS node graph keeps the same timing.
+from t_k on (M_d = T_s + y exactly with the ideal motor; through the inverter's
+reference, delay and current loop otherwise). The ROS node graph keeps the same timing.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from gear_whine_ros.control.pid import PidGains, PidSpeedController, check_loop_
 from gear_whine_ros.control.secondary_path import SecondaryPath
 from gear_whine_ros.errors import InputFileError, ParameterError
 from gear_whine_ros.physics import kernel as kn
+from gear_whine_ros.physics.inverter import InverterParameters
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import MESH, Plant
 from gear_whine_ros.physics.sensors import SensorParameters
@@ -171,11 +173,13 @@ def simulate(
     injection: np.ndarray | None = None,
     transport: Transport | None = None,
     sensors: SensorParameters | None = None,
+    inverter: InverterParameters | None = None,
 ) -> SimulationResult:
     """Run plant + PID (+ FxLMS) for `duration` seconds of simulated time.
 
     sensors: what the controllers and the bag see of the sampled signals
-    (physics.sensors; default ideal).
+    (physics.sensors; default ideal). inverter: what the torque commands go through to
+    the rig (physics.inverter; default ideal).
 
     transport: how the controllers see the samples and command the motor
     (transport.py; default blocks of 20, the graph's default). keep_rows=False holds
@@ -185,7 +189,7 @@ def simulate(
     """
     transport = transport or Transport()
     gains = gains or PidGains()
-    plant = Plant(params, sensors=sensors)
+    plant = Plant(params, sensors=sensors, inverter=inverter)
     check_pid_can_hold(plant, gains)
     ticks = run_ticks(duration, plant.period, transport)
     check_loop_rate(gains, params.motor_side_inertia, plant.period * transport.control_block)
@@ -257,17 +261,18 @@ def _sample_batches(plant: Plant, pid: PidSpeedController, fxlms: FxlmsControlle
     loop = ClosedLoop(plant, pid, fxlms, enable_tick=enable_tick if fxlms else 0)
     n = min(ticks, BATCH_TICKS)
     rows, steady, ripple = np.zeros((n, kn.N_OUT)), np.zeros(n), np.zeros(n)
+    drive = np.zeros(n)
     weights = np.zeros((n, len(loop.fxlms.weights)))
     loop.run(rows[:0], steady[:0], ripple[:0], weights[:0])  # compile outside the timing
     for lo in range(0, ticks, BATCH_TICKS):
         m = min(lo + BATCH_TICKS, ticks) - lo
         loop.run(rows[:m], steady[:m], ripple[:m], weights[:m],
-                 None if injection is None else injection[lo : lo + m])
+                 None if injection is None else injection[lo : lo + m], drive[:m])
         stamps = _stamps(lo + 1, m, plant.period)
         # The ticks whose global index is a multiple of the decimation.
         every = np.nonzero((np.arange(lo, lo + m) + 1) % WEIGHT_DECIMATION == 0)[0]
         yield Ticks(stamps, rows[:m].copy(),
-                    np.column_stack([steady[:m], ripple[:m], steady[:m] + ripple[:m]]),
+                    np.column_stack([steady[:m], ripple[:m], drive[:m]]),
                     stamps[every], weights[every].copy())
 
 

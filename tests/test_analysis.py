@@ -26,6 +26,28 @@ def test_order_tracking_recovers_known_amplitudes_despite_speed_drift() -> None:
                                atol=4e-4)
 
 
+def test_averaged_order_levels_take_the_white_noise_floor_out() -> None:
+    """Orders of 2.0 / 0.5 / 0.001 in white noise of density G: the floor of an order bin
+    is its closed form sqrt(2 G ENBW / segment) (Hann: ENBW 1.5 bins) within 5 %, the
+    two strong orders come back within 1 %, the order below the floor reads as the floor
+    (a bound), and a tone between the orders does not raise the floor."""
+    rate, teeth, density, periods = 10_000.0, 70, 1e-3, 20
+    rng = np.random.default_rng(3)
+    t = np.arange(60_000) / rate
+    theta = 2 * math.pi * 200 / teeth * t
+    phase = teeth * theta
+    x = (2.0 * np.cos(phase + 0.4) + 0.5 * np.sin(2 * phase) + 0.001 * np.cos(3 * phase)
+         + 0.3 * np.cos(1.5 * phase) + density * math.sqrt(rate / 2) * rng.standard_normal(
+             len(t)))
+    levels = analysis.order_levels(theta, x, teeth, segment_periods=periods)
+    floor = math.sqrt(2 * density**2 * 1.5 / (periods / 200.0))
+    assert levels.segments == 59
+    assert abs(levels.floor / floor - 1) < 0.05
+    level, at_floor = levels.level()
+    np.testing.assert_allclose(level[:2], [2.0, 0.5], rtol=0.01)
+    assert list(at_floor) == [False, False, True] and level[2] == levels.floor
+
+
 @pytest.fixture(scope="module")
 def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("a") / "bag"

@@ -14,6 +14,7 @@ import pytest
 from gear_whine_ros.cli import TRANSPORT_CHOICES
 from gear_whine_ros.cli import main as cli_main
 from gear_whine_ros.control.secondary_path import load_secondary_path
+from gear_whine_ros.physics.inverter import InverterParameters
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.sensors import SensorParameters
 from gear_whine_ros.transport import TRANSPORTS
@@ -184,9 +185,12 @@ def test_good_run_prints_the_summary(tmp_path: Path) -> None:
 def test_params_prints_every_parameter(capsys: pytest.CaptureFixture[str]) -> None:
     assert cli_main(["params"]) == 0
     out = capsys.readouterr().out
-    rig, sensors = out.strip().split("\n\nThe rig's sensors (plant_node too; ideal by "
-                                     "default):\n\n")
-    for table, cls in ((rig, RigParameters), (sensors, SensorParameters)):
+    rig, rest = out.strip().split("\n\nThe rig's sensors (plant_node too; ideal by "
+                                  "default):\n\n")
+    sensors, inverter = rest.split("\n\nThe drive's inverter (plant_node too; ideal by "
+                                   "default):\n\n")
+    for table, cls in ((rig, RigParameters), (sensors, SensorParameters),
+                       (inverter, InverterParameters)):
         lines = table.splitlines()
         assert lines[0].startswith("| parameter | default | unit |")
         assert set(lines[1]) <= {"|", "-"}

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from gear_whine_ros.drive.bus_load import load_table
 from gear_whine_ros.drive.drive_options import DriveOptions
+from gear_whine_ros.physics.inverter import InverterParameters
 from gear_whine_ros.physics.parameters import parameter_table
 from gear_whine_ros.physics.sensors import SensorParameters
 from gear_whine_ros.topics import (
@@ -47,6 +48,10 @@ def test_parameter_table_is_current() -> None:
 
 def test_sensor_parameter_table_is_current() -> None:
     assert _block("sensor-parameters") == parameter_table(SensorParameters)
+
+
+def test_inverter_parameter_table_is_current() -> None:
+    assert _block("inverter-parameters") == parameter_table(InverterParameters)
 
 
 def test_readme_names_the_two_commands_and_ci_runs_the_test_one() -> None:

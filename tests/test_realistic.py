@@ -10,13 +10,13 @@ import numpy as np
 import yaml
 from scipy import signal
 
-from gear_whine_ros import analysis
 from gear_whine_ros.bag.bag_reader import read_bag
 from gear_whine_ros.config import load_parameter_file
 from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
 from gear_whine_ros.control.secondary_path import load_secondary_path
 from gear_whine_ros.graph import NODE_NAMES
 from gear_whine_ros.physics import kernel as kn
+from gear_whine_ros.physics.inverter import InverterParameters
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.sensors import SensorParameters
 from gear_whine_ros.resources import secondary_path_file
@@ -26,14 +26,24 @@ from gear_whine_ros.simulate import Control, simulate
 PRESET = Path(__file__).resolve().parents[1] / "config" / "realistic.yaml"
 
 
+def _plant_section() -> dict:
+    return load_parameter_file(PRESET, NODE_NAMES)["plant_node"]
+
+
 def _sensors() -> SensorParameters:
-    plant = load_parameter_file(PRESET, NODE_NAMES)["plant_node"]
-    return SensorParameters(**plant)
+    return SensorParameters(**{f.name: v for f in dataclasses.fields(SensorParameters)
+                               if (v := _plant_section().get(f.name)) is not None})
+
+
+def _inverter() -> InverterParameters:
+    return InverterParameters(**{f.name: v for f in dataclasses.fields(InverterParameters)
+                                 if (v := _plant_section().get(f.name)) is not None})
 
 
 def test_the_graph_takes_the_preset(tmp_path: Path) -> None:
     _, setup = prepare("B", 1.0, tmp_path / "run", params=PRESET)
     assert setup.sensors == _sensors() and not setup.sensors.ideal
+    assert setup.inverter == _inverter() and not setup.inverter.ideal
     assert (setup.fxlms.path_gain_error, setup.fxlms.path_phase_error) == (1.1, 10.0)
 
 
@@ -56,36 +66,24 @@ def test_every_preset_value_is_a_known_parameter() -> None:
     sections = yaml.safe_load(PRESET.read_text())
     assert set(sections) == {"/**/plant_node", "/**/fxlms_node"}
     assert set(sections["/**/plant_node"]["ros__parameters"]) <= {
-        f.name for f in SensorParameters.__dataclass_fields__.values()}
+        f.name for cls in (SensorParameters, InverterParameters)
+        for f in dataclasses.fields(cls)}
 
 
-def _attenuation(bag: Path, baseline: Path) -> np.ndarray:
-    a = analysis.analyse(analysis.load(bag), 1.5, 2.0).orders["y_g_ddot"]
-    b = analysis.analyse(analysis.load(baseline), 1.5, 2.0).orders["y_g_ddot"]
-    return 20 * np.log10(b / a)
-
-
-def test_the_same_seed_gives_the_same_bag_and_b_still_works_with_any(tmp_path: Path) -> None:
-    """Controller B on the preset: seed 1 twice gives identical bags (every message);
-    with seed 1 or 2, y_g'' is reduced at orders 1-3 by >= 10 dB. (How much more differs
-    between seeds by up to 10 dB: the residual sits at the noise floor, and one 0.5 s
-    window's order amplitude there is a random variable of the noise.)"""
+def test_the_same_seed_gives_the_same_bag(tmp_path: Path) -> None:
+    """Controller B on the preset (sensors and inverter), seed 1 twice: identical bags,
+    every message byte for byte. (Its attenuation, and another seed's:
+    tests/test_robustness.py.)"""
     signal_b = CONTROLLERS["B"]
     path = load_secondary_path(secondary_path_file(signal_b, True))
     control = Control(FxlmsConfig(error_signal=signal_b, path_gain_error=1.1,
                                   path_phase_error=10.0), path, start_time=0.5)
-    bags = {}
-    for name, seed, ctrl in (("a", 1, control), ("b", 1, control), ("c", 2, control),
-                             ("base", 1, None)):
-        sensors = dataclasses.replace(_sensors(), noise_seed=seed)
-        bags[name] = tmp_path / name
-        simulate(RigParameters(), 2.0, out=bags[name], progress=False, control=ctrl,
-                 sensors=sensors)
-    first, again = read_bag(bags["a"]), read_bag(bags["b"])
+    bags = []
+    for name in ("a", "b"):
+        bags.append(tmp_path / name)
+        simulate(RigParameters(), 1.0, out=bags[-1], progress=False, control=control,
+                 sensors=_sensors(), inverter=_inverter())
+    first, again = read_bag(bags[0]), read_bag(bags[1])
     assert first.topic_names == again.topic_names
     np.testing.assert_array_equal(first.time_ns, again.time_ns)
-    assert first.data == again.data  # every message, byte for byte
-    one, two = _attenuation(bags["a"], bags["base"]), _attenuation(bags["c"], bags["base"])
-    print(f"\nB on the preset, y_g'' at orders 1-3: seed 1 {np.round(one, 1)} dB, seed 2 "
-          f"{np.round(two, 1)} dB")
-    assert np.all(one >= 10.0) and np.all(two >= 10.0)
+    assert first.data == again.data

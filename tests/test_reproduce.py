@@ -64,3 +64,12 @@ def test_report_compares_the_transports(study) -> None:
             assert min(c.attenuation[run, transport]) > 40, (run, transport)
             assert 0.15 < c.convergence[run, transport] < 0.35, (run, transport)
         assert f"| {run} | `" in text
+
+
+def test_report_goes_beyond_the_paper_with_the_realistic_rig(study) -> None:
+    s, _ = study
+    text = report(s)
+    assert "## Beyond the paper: a realistic rig" in text
+    assert "| B | `y_g_ddot` | >=" in text  # B's whine down to the accelerometers' floor
+    att, _ = s.beyond.attenuation("preset", "B", "y_g_ddot")
+    assert all(att >= 10.0)

@@ -33,6 +33,7 @@ import math
 import numpy as np
 
 from gear_whine_ros.jit import kernel_inline, kernel_jit
+from gear_whine_ros.physics import inverter as inv
 from gear_whine_ros.physics.friction import contact_friction
 from gear_whine_ros.physics.load_sharing import zone_shares
 
@@ -396,11 +397,65 @@ def _sample(y: np.ndarray, daq: np.ndarray, period: float, p: np.ndarray, kx: np
         daq[DAQ_INTEGRALS + 2 * j + 1] = b
 
 
+@kernel_inline
+def motor_torque(mc: np.ndarray, ms: np.ndarray, command: float, commit: bool) -> float:
+    """The torque [N m] the inverter applies over the next physics step for a command
+    (physics.inverter: reference, delay line, current loop); with `commit` the step is
+    taken (the state advances), else only looked at."""
+    r = command
+    limit = mc[inv.M_LIMIT]
+    if limit > 0.0:
+        r = min(max(r, -limit), limit)
+    quantum = mc[inv.M_QUANTUM]
+    if quantum > 0.0:
+        r = math.floor(r / quantum + 0.5) * quantum
+    if ms[inv.S_STARTED] < 0.5:  # as if this reference had held for ever
+        if not commit:
+            return r
+        for i in range(inv.S_LINE, ms.shape[0]):
+            ms[i] = r
+        ms[inv.S_LAG] = r
+        ms[inv.S_STARTED] = 1.0
+    n = ms.shape[0] - inv.S_LINE  # delay + 1
+    index = int(ms[inv.S_INDEX])
+    # The line's oldest entry, written `delay` steps ago (this reference without delay).
+    delayed = r if n == 1 else ms[inv.S_LINE + (index + 1) % n]
+    lag = ms[inv.S_LAG]
+    applied = delayed + (lag - delayed) * mc[inv.M_MEAN]
+    if commit:
+        ms[inv.S_LINE + index] = r
+        ms[inv.S_INDEX] = (index + 1) % n
+        ms[inv.S_LAG] = delayed + (lag - delayed) * mc[inv.M_DECAY]
+    return applied
+
+
+@kernel_jit
+def motor_torque_now(mc: np.ndarray, ms: np.ndarray, command: float) -> float:
+    """What the inverter would apply over the next physics step (nothing advances)."""
+    if mc[inv.M_ON] < 0.5:
+        return command
+    return motor_torque(mc, ms, command, False)
+
+
+@kernel_inline
+def _drive(y: np.ndarray, steps: int, h: float, m_d: float, m_l: float, p: np.ndarray,
+           kx: np.ndarray, kc: np.ndarray, kz: np.ndarray, work: np.ndarray,
+           mc: np.ndarray, ms: np.ndarray) -> int:
+    """advance() under the command m_d, through the inverter when it is not ideal."""
+    if mc[inv.M_ON] < 0.5:
+        return advance(y, steps, h, m_d, m_l, p, kx, kc, kz, work)
+    taken = 0
+    for _ in range(steps):
+        taken += advance(y, 1, h, motor_torque(mc, ms, m_d, True), m_l, p, kx, kc, kz, work)
+    return taken
+
+
 @kernel_jit
 def sample_period(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_d: float,
                   m_l: float, p: np.ndarray, kx: np.ndarray, kc: np.ndarray, kz: np.ndarray,
-                  work: np.ndarray, out: np.ndarray) -> int:
-    """Advance one sensor period and write the sampled sensors and diagnostics into out.
+                  work: np.ndarray, out: np.ndarray, mc: np.ndarray, ms: np.ndarray) -> int:
+    """Advance one sensor period under the command m_d (through the inverter mc, ms) and
+    write the sampled sensors and diagnostics into out.
 
     Anti-aliasing as a DAQ would do it, exactly rather than by sampling the fine steps:
 
@@ -416,7 +471,7 @@ def sample_period(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_d: flo
       accelerations (exact, from their integrals), for alias-free order analysis.
     """
     _start_period(y, daq, p)
-    taken = advance(y, steps, h, m_d, m_l, p, kx, kc, kz, work)
+    taken = _drive(y, steps, h, m_d, m_l, p, kx, kc, kz, work, mc, ms)
     _sample(y, daq, steps * h, p, kx, kc, kz, work, out)
     return taken
 
@@ -475,7 +530,8 @@ def run_block(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_l: float,
               steady: float, fade0: float, fade_step: float, mode: int, orders: np.ndarray,
               w: np.ndarray, joint: int, teeth: float, gain: float, limit: float,
               held_at: np.ndarray, held_value: np.ndarray, held_before: float,
-              extra: np.ndarray, rows: np.ndarray, applied: np.ndarray) -> int:
+              extra: np.ndarray, rows: np.ndarray, applied: np.ndarray, mc: np.ndarray,
+              ms: np.ndarray) -> int:
     """len(rows) sensor periods with the motor forming its torque at every physics step.
 
     M_d = T_s + u at each of the `steps` RK4 steps of a period, held over the step
@@ -488,9 +544,10 @@ def run_block(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_l: float,
     * RIPPLE_NONE: u = 0;
 
     times the fade fade0 - fade_step * i of period i (clipped to [0, 1]), plus extra[s]
-    at physics step s when extra is not empty (an injected test torque). rows[i] is
-    sampled at the end of period i; applied[i] = (T_s, u, M_d) at its first step, i.e.
-    what was applied from the period's start on.
+    at physics step s when extra is not empty (an injected test torque). The command
+    T_s + u goes through the inverter (mc, ms) to the torque M_d the rig gets. rows[i]
+    is sampled at the end of period i; applied[i] = (T_s, u, M_d) at its first step,
+    i.e. what was commanded and applied from the period's start on.
     """
     taken = 0
     held = held_before
@@ -511,6 +568,8 @@ def run_block(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_l: float,
             if extra.shape[0] > 0:
                 u += extra[s]
             m_d = steady + u
+            if mc[inv.M_ON] > 0.5:
+                m_d = motor_torque(mc, ms, m_d, True)
             if j == 0:
                 applied[i, 0] = steady
                 applied[i, 1] = u
@@ -523,9 +582,10 @@ def run_block(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_l: float,
 @kernel_jit
 def run_open_loop(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_d: np.ndarray,
                   m_l: float, p: np.ndarray, kx: np.ndarray, kc: np.ndarray, kz: np.ndarray,
-                  work: np.ndarray, out: np.ndarray) -> int:
-    """sample_period for every drive torque in m_d (one per tick), rows into out."""
+                  work: np.ndarray, out: np.ndarray, mc: np.ndarray, ms: np.ndarray) -> int:
+    """sample_period for every drive torque command in m_d (one per tick), rows into out."""
     taken = 0
     for k in range(m_d.shape[0]):
-        taken += sample_period(y, daq, steps, h, m_d[k], m_l, p, kx, kc, kz, work, out[k])
+        taken += sample_period(y, daq, steps, h, m_d[k], m_l, p, kx, kc, kz, work, out[k],
+                               mc, ms)
     return taken

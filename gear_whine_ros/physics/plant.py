@@ -4,8 +4,11 @@
     sample = plant.step(drive_torque)      # M_d = T_s + y, ideal motor (eq. 21)
     sample.velocity[1], sample.mesh["normal_force"]
 
-The motor is ideal: the drive torque is held constant over the sensor period
-(zero-order hold, as a torque command to a drive would be).
+By default the motor is ideal: the drive torque is the command, held constant over the
+sensor period (zero-order hold, as a torque command to a drive would be). With
+InverterParameters the command reaches the rig through the inverter's reference,
+delay and current loop at every physics step (physics.inverter); the sensors likewise
+(physics.sensors).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from gear_whine_ros.physics.friction import (
     reduced_modulus,
 )
 from gear_whine_ros.physics.geometry import GearGeometry, gear_geometry
+from gear_whine_ros.physics.inverter import InverterParameters
 from gear_whine_ros.physics.linear_model import max_stable_step
 from gear_whine_ros.physics.mesh_stiffness import (
     MeshStiffness,
@@ -89,12 +93,16 @@ class Plant:
         Overrides the table the parameters ask for (tests, user tables).
     sensors : SensorParameters, optional
         What the sampled rows go through (physics.sensors); ideal by default.
+    inverter : InverterParameters, optional
+        What the drive torque command goes through (physics.inverter); ideal by default.
     """
 
     def __init__(self, params: RigParameters, stiffness: MeshStiffness | None = None,
-                 sensors: SensorParameters | None = None) -> None:
+                 sensors: SensorParameters | None = None,
+                 inverter: InverterParameters | None = None) -> None:
         self.params = params
         self.sensor_params = sensors or SensorParameters()
+        self.inverter_params = inverter or InverterParameters()
         self.geometry: GearGeometry = gear_geometry(params)
         if stiffness is None:
             stiffness = mesh_stiffness(params, self.geometry)
@@ -153,6 +161,8 @@ class Plant:
         self.ticks = 0
         self._held = 0.0
         self.sensors = SensorModel(self.sensor_params, self.period)  # its noise from the seed
+        self.motor_c = self.inverter_params.coefficients(self.h)
+        self.motor_s = self.inverter_params.state(self.h)
 
     def set_steady_state(self, y: np.ndarray) -> None:
         """Static equilibrium under M_L at the target speed (friction and damping aside)."""
@@ -175,13 +185,14 @@ class Plant:
         return self.ticks * self.period
 
     def step_row(self, drive_torque: float, out: np.ndarray | None = None) -> np.ndarray:
-        """Advance one sensor period under M_d [N m]; the raw output row (fast path)."""
+        """Advance one sensor period under the command M_d [N m]; the raw output row
+        (fast path)."""
         if not math.isfinite(drive_torque):
             raise ValueError(f"drive torque must be finite, got {drive_torque!r}")
         row = self.row if out is None else out
         self.substeps_taken += kn.sample_period(
             self.state, self.daq, self.steps, self.h, drive_torque, self.params.load_torque,
-            self.p, self.kx, self.kc, self.kz, self.work, row,
+            self.p, self.kx, self.kc, self.kz, self.work, row, self.motor_c, self.motor_s,
         )
         self.ticks += 1
         if not math.isfinite(row[kn.O_MESH + kn.D_FN]):  # a NaN anywhere reaches F_N at once
@@ -193,8 +204,9 @@ class Plant:
                    ) -> tuple[np.ndarray, np.ndarray]:
         """Advance n sensor periods with the motor forming M_d at every physics step.
 
-        Returns views of the sampled rows (n, N_OUT) and of what was applied from each
-        period's start (n, 3: T_s, ripple, M_d), valid until the next call. `extra`
+        Returns views of the sampled rows (n, N_OUT) and of what was commanded and
+        applied from each period's start (n, 3: T_s, ripple, M_d), valid until the next
+        call. `extra`
         [N m]: a torque added at every physics step (n * substeps values).
         """
         if n < 1:
@@ -212,7 +224,7 @@ class Plant:
             self.state, self.daq, self.steps, self.h, self.params.load_torque, self.p,
             self.kx, self.kc, self.kz, self.work, command.steady, command.fade0,
             command.fade_step, mode, orders, w, joint, teeth, gain, limit, at, held, before,
-            extra, rows, applied)
+            extra, rows, applied, self.motor_c, self.motor_s)
         if isinstance(command.ripple, HeldRipple):
             taken = np.flatnonzero(at < n * self.steps)
             if len(taken):
@@ -222,8 +234,12 @@ class Plant:
         self.sensors.measure(rows)
         return rows, applied
 
+    def drive_torque_now(self, command: float) -> float:
+        """M_d [N m] the rig gets over the next physics step for a torque command."""
+        return float(kn.motor_torque_now(self.motor_c, self.motor_s, command))
+
     def applied_now(self, command: MotorCommand) -> tuple[float, float, float]:
-        """(T_s, ripple, M_d) the command applies from now on (the first physics step)."""
+        """(T_s, ripple, M_d) the command gives from now on (the first physics step)."""
         u = 0.0
         ripple = command.ripple
         if isinstance(ripple, HarmonicRipple):
@@ -233,7 +249,7 @@ class Plant:
             started = np.flatnonzero(self._held_steps(ripple) <= 0)
             u = float(ripple.torque[started[-1]]) if len(started) else self._held
         u *= min(max(command.fade0, 0.0), 1.0)
-        return command.steady, u, command.steady + u
+        return command.steady, u, self.drive_torque_now(command.steady + u)
 
     def _ripple(self, ripple: HarmonicRipple | HeldRipple | None) -> tuple:
         """run_block's ripple arguments for a command."""
@@ -259,14 +275,15 @@ class Plant:
         return Sample.from_row(self.time, row)
 
     def run(self, drive_torque: np.ndarray) -> np.ndarray:
-        """Advance len(drive_torque) periods open loop; rows (N, N_OUT) (bench, tests)."""
+        """Advance len(drive_torque) periods open loop under these commands; rows
+        (N, N_OUT) (bench, tests)."""
         m_d = np.ascontiguousarray(drive_torque, dtype=np.float64)
         if not np.all(np.isfinite(m_d)):
             raise ValueError("drive torque must be finite")
         out = np.zeros((len(m_d), kn.N_OUT))
         self.substeps_taken += kn.run_open_loop(
             self.state, self.daq, self.steps, self.h, m_d, self.params.load_torque, self.p,
-            self.kx, self.kc, self.kz, self.work, out,
+            self.kx, self.kc, self.kz, self.work, out, self.motor_c, self.motor_s,
         )
         self.ticks += len(m_d)
         self.check_finite()

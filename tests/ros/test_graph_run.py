@@ -24,6 +24,7 @@ from gear_whine_ros.bag.rig_bag import read_rig_bag
 from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
 from gear_whine_ros.control.secondary_path import load_secondary_path
 from gear_whine_ros.health import ERROR, OK
+from gear_whine_ros.physics.inverter import InverterParameters
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.sensors import SensorParameters
 from gear_whine_ros.resources import secondary_path_file
@@ -33,8 +34,10 @@ from gear_whine_ros.ros.diagnostics import DIAGNOSTICS_PERIOD
 from gear_whine_ros.simulate import Control, simulate
 from gear_whine_ros.topics import (
     DIAGNOSTICS,
+    DRIVE_TORQUE,
     FXLMS_WEIGHTS,
     RIG_TIMING,
+    STEADY_TORQUE,
     TICK_TOPICS,
     TORQUE_RIPPLE,
 )
@@ -43,6 +46,7 @@ from gear_whine_ros.transport import Transport, weights_due
 REPO = Path(__file__).resolve().parents[2]
 DOMAIN_LOCKSTEP, DOMAIN_REALTIME, DOMAIN_KILL, DOMAIN_REPEAT = 178, 179, 180, 181
 DOMAIN_NOISY = 161
+DOMAIN_NOISY_SAMPLES = 162
 DURATION = 1.0  # [s] simulated: 0.5 s baseline, 0.5 s controller B
 TICKS = 10_000
 
@@ -133,28 +137,42 @@ def test_lockstep_graph_equals_the_offline_runner(lockstep_b, offline_b) -> None
         assert np.all(np.abs(values) <= 0.5), (label, values)
 
 
-def test_lockstep_graph_equals_the_offline_runner_with_noisy_sensors(tmp_path: Path) -> None:
-    """The rig's sensors on (encoder counts, accelerometer noise from a seed): the graph's
-    samples are still the offline runner's, noise included."""
+@pytest.mark.parametrize(("transport", "domain"), [("blocks", DOMAIN_NOISY),
+                                                   ("samples", DOMAIN_NOISY_SAMPLES)])
+def test_lockstep_graph_equals_the_offline_runner_with_noisy_sensors_and_an_inverter(
+        tmp_path: Path, transport: str, domain: int) -> None:
+    """The rig's sensors on (encoder counts, accelerometer noise from a seed) and an
+    inverter (current loop, delay, limit, resolution): the graph's samples and its
+    /drive/torque are still the offline runner's, noise included."""
     sensors = {"encoder_counts": 2**16, "accelerometer_noise_density": 5e-4,
                "noise_seed": 5}
+    inverter = {"current_loop_bandwidth": 1500.0, "inverter_delay": 150e-6,
+                "torque_limit": 100.0, "torque_resolution": 0.01}
     params = tmp_path / "sensors.yaml"
     params.write_text(yaml.safe_dump({
-        "/**/plant_node": {"ros__parameters": sensors},
+        "/**/plant_node": {"ros__parameters": {**sensors, **inverter}},
         "/**/fxlms_node": {"ros__parameters": {"control_start": 0.1}}}))
-    run = run_rig("B", 0.3, tmp_path / "noisy", params=params, domain_id=DOMAIN_NOISY,
-                  echo=False)
+    run = run_rig("B", 0.3, tmp_path / "noisy", params=params, domain_id=domain,
+                  echo=False, transport=transport)
     assert run.exit_codes["plant_node"] == 0, run.out / "logs"
     signal_b = CONTROLLERS["B"]
+    blocks = transport == "blocks"
     control = Control(FxlmsConfig(error_signal=signal_b),
-                      load_secondary_path(secondary_path_file(signal_b, True)),
+                      load_secondary_path(secondary_path_file(signal_b, blocks)),
                       start_time=0.1)
     offline = tmp_path / "offline"
     simulate(RigParameters(), 0.3, out=offline, progress=False, control=control,
-             transport=Transport(), sensors=SensorParameters(**sensors))
+             transport=Transport(transport), sensors=SensorParameters(**sensors),
+             inverter=InverterParameters(**inverter))
     worst = _largest_difference(run.bag, offline)
-    print(f"\nnoisy sensors, graph vs offline: largest sample difference {worst:g}")
+    print(f"\nnoisy sensors and an inverter ({transport}), graph vs offline: largest "
+          f"sample difference {worst:g}")
     assert worst <= 1e-9
+    bag = read_rig_bag(run.bag)
+    applied, steady, ripple = (bag[t.name]["wrench.torque.z"]
+                               for t in (DRIVE_TORQUE, STEADY_TORQUE, TORQUE_RIPPLE))
+    # /drive/torque is what the inverter applied (delayed, lagging), not the command.
+    assert np.max(np.abs(applied - (steady + ripple))) > 0.01
 
 
 def test_lockstep_is_deterministic(lockstep_b, transport: Transport, tmp_path: Path) -> None:
