@@ -35,6 +35,8 @@ SIGNALS = (
     ("x_p_ddot", "/rig/pinion_bearing/imu", "linear_acceleration.x", "m/s^2"),
 )
 ORDERS = (1, 2, 3)
+# Levels in dB against the references vibration engineers quote (ISO 1683: 1 um/s^2).
+DB_REFERENCES = {"m/s^2": (1e-6, "1 um/s^2"), "rad/s^2": (1.0, "1 rad/s^2")}
 CONTROL_SETTLE = 1.0  # [s] after the controller switches on
 STARTUP = 0.5  # [s] the PID's start-up
 WINDOW = 0.5  # [s]
@@ -369,13 +371,14 @@ def figures(runs: dict[str, BagData], windows: dict[str, tuple[float, float]],
 
     fig, axes = plt.subplots(3, 2, figsize=(11, 10))
     for ax, (label, _, _, unit) in zip(axes.flat, SIGNALS, strict=True):
+        ref, ref_name = DB_REFERENCES[unit]
         for name, d in runs.items():
             f, p = psd(d.signals[label][window(name)], d.rate)
-            ax.semilogy(f, p, label=name, lw=0.9)
+            ax.plot(f, 10 * np.log10(np.maximum(p, 1e-300) / ref**2), label=name, lw=0.9)
         ax.set_xlim(0, 1000)
         ax.set_title(f"PSD of {label}")
         ax.set_xlabel("frequency [Hz]")
-        ax.set_ylabel(f"[({unit})^2/Hz]")
+        ax.set_ylabel(f"dB re {ref_name}/sqrt(Hz)")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()

@@ -26,7 +26,7 @@ from gear_whine_ros.robustness import (
     quantisation_density,
 )
 
-REFERENCES = {"m/s^2": (1e-6, "1 um/s^2"), "rad/s^2": (1.0, "1 rad/s^2")}
+REFERENCES = analysis.DB_REFERENCES
 UNITS = {label: unit for label, _, _, unit in analysis.SIGNALS}
 NEEDED_DB = 20.0  # the encoder sweep's question: the resolution for this on every order
 
