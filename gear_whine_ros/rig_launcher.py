@@ -22,6 +22,7 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -210,7 +211,22 @@ def prepare(controller: str, duration: float, out: Path, mode: str = "lockstep",
             path.unlink() if path.is_file() else path.rmdir()
         out.rmdir()
         raise
+    _warn_inverter(setup)
     return files, setup
+
+
+def _warn_inverter(setup: GraphSetup) -> None:
+    """Warn when the FxLMS's table holds another inverter than the plant's: the
+    inverter's delay and current loop are part of the secondary path."""
+    if setup.fxlms is None:
+        return
+    from gear_whine_ros.identification import inverter_mismatch
+    from gear_whine_ros.resources import secondary_path_file
+
+    table = (setup.fxlms_options.get("secondary_path")
+             or secondary_path_file(setup.fxlms.error_signal, setup.transport.blocks))
+    if (message := inverter_mismatch(str(table), setup.inverter)) is not None:
+        warnings.warn(message, stacklevel=3)
 
 
 def run_rig(controller: str, duration: float, out: Path, mode: str = "lockstep",

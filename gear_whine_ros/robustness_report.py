@@ -213,12 +213,16 @@ def _case_findings(study: Robustness, segment: float) -> list[str]:
         f"{' / '.join(f'{b:.3g}' for b in base)} m/s^2: at most "
         f"{' / '.join(f'{x:.1f}' for x in limit)} dB can be shown (a longer segment "
         "lowers the floor, 3 dB per doubling).",
-        "- The measured floors of the uncontrolled runs: "
-        + "; ".join(f"{rig}: " + ", ".join(
-            f"{label} {study.runs[rig, 'baseline'].levels[label].floor:.2e}"
-            for label in OWN.values()) for rig in ("ideal", "preset")) + " (m/s^2, "
-        "rad/s^2). The ideal rig's is the analysis's own (leakage of the strong higher "
-        "orders), so its attenuations are bounds too.",
+        "- The floor of an order bin in each uncontrolled run, which bounds what can be "
+        "shown; the ideal rig's is the analysis's own (leakage of the strong higher "
+        "orders), so its attenuations are bounds too:",
+        "",
+        "| rig | " + " | ".join(f"{label} [{UNITS[label]}]" for label in OWN.values())
+        + " |",
+        "|---|" + "---|" * len(OWN),
+        *(f"| {rig} | " + " | ".join(
+            f"{study.runs[rig, 'baseline'].levels[label].floor:.2e}"
+            for label in OWN.values()) + " |" for rig in study.groups["cases"]),
     ]
 
 

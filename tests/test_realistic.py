@@ -7,6 +7,7 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 from scipy import signal
 
@@ -41,7 +42,9 @@ def _inverter() -> InverterParameters:
 
 
 def test_the_graph_takes_the_preset(tmp_path: Path) -> None:
-    _, setup = prepare("B", 1.0, tmp_path / "run", params=PRESET)
+    # The shipped tables hold the ideal motor: the launcher says so.
+    with pytest.warns(UserWarning, match="identified with another inverter"):
+        _, setup = prepare("B", 1.0, tmp_path / "run", params=PRESET)
     assert setup.sensors == _sensors() and not setup.sensors.ideal
     assert setup.inverter == _inverter() and not setup.inverter.ideal
     assert (setup.fxlms.path_gain_error, setup.fxlms.path_phase_error) == (1.1, 10.0)
@@ -87,3 +90,13 @@ def test_the_same_seed_gives_the_same_bag(tmp_path: Path) -> None:
     assert first.topic_names == again.topic_names
     np.testing.assert_array_equal(first.time_ns, again.time_ns)
     assert first.data == again.data
+
+
+def test_simulate_warns_that_the_shipped_table_holds_another_inverter(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from gear_whine_ros.cli import main as cli_main
+
+    assert cli_main(["simulate", "--controller", "B", "--duration", "0.6", "--quiet",
+                     "--config", str(PRESET)]) == 0
+    err = capsys.readouterr().err
+    assert "identified with another inverter (ideal; run: inverter: " in err
