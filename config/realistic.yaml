@@ -19,7 +19,7 @@
     # accelerometers on the shaft's rim), not from the encoder's counts twice
     # differentiated: the usual choice on a gear-whine rig.
     angular_acceleration_source: accelerometer
-    angular_accelerometer_noise_density: 3.0e-03  # [rad/s^2/sqrt(Hz)] two of the below, 0.1 m apart
+    angular_accelerometer_noise_density: 3.0e-03  # [rad/s^2/sqrt(Hz)] two of 2e-4 m/s^2/sqrt(Hz), 0.1 m apart: sqrt(2) 2e-4 / 0.1
     angular_accelerometer_sensitivity_error: 0.02  # [-] after calibration
     angular_accelerometer_range: 1.0e+04  # [rad/s^2] full scale of its channel
     # Bearing accelerometers: IEPE, 100 mV/g, spectral noise 50 ug/sqrt(Hz) at the mesh
@@ -34,7 +34,7 @@
     # delay 1.5 switching periods (Bae & Sul 2003), the rig motor's peak torque 100 N m
     # (the steady torque is 29 N m), a 16-bit torque reference over +-327 N m.
     current_loop_bandwidth: 1500.0      # [Hz]
-    inverter_delay: 1.5e-04             # [s] 13 physics steps of 11.1 us
+    inverter_delay: 1.5e-04             # [s] rounded to 13 physics steps of 11.1 us: 144 us
     torque_limit: 100.0                 # [N m]
     torque_resolution: 0.01             # [N m]
 /**/fxlms_node:

@@ -204,8 +204,8 @@ def order_levels(theta_gear: np.ndarray, x: np.ndarray, teeth_gear: int,
     from any whole order) by order_amplitudes' demodulation, Hann-weighted over the
     segment: the mesh's strong higher orders (K_m's steps reach order 40 and more) would
     leak into the bins between through the rectangular window's -13 dB sidelobes when a
-    segment does not end exactly on a period; Hann's fall at 18 dB per octave keeps them
-    60 dB down five bins away. Powers are averaged over the segments (an order
+    segment does not end exactly on a period; Hann's sidelobes are 51 dB down five bins
+    away and fall by 18 dB per octave. Powers are averaged over the segments (an order
     analyser's RMS averaging). The floor is the median over the bins between of their
     mean power: white noise fills every bin alike, and the median ignores the few
     tones a controller may put between the orders. OrderLevels.level then takes the
@@ -233,8 +233,8 @@ def order_spectrum(theta_gear: np.ndarray, x: np.ndarray, teeth_gear: int,
 def _averaged_powers(theta_gear: np.ndarray, x: np.ndarray, teeth_gear: int,
                      bins: np.ndarray, segment_periods: int) -> tuple[np.ndarray, int]:
     """Mean |phasor|^2 at each order bin over Hann-weighted segments of whole periods."""
-    if segment_periods < 4:
-        raise ValueError("a segment needs at least 4 mesh periods (bins between orders)")
+    if segment_periods < 8:  # a quarter order = 2 bins: the bins between clear of Hann's lobe
+        raise ValueError("a segment needs at least 8 mesh periods (bins between orders)")
     per_segment = segment_periods * 2 * math.pi / teeth_gear
     count = math.floor((theta_gear[-1] - theta_gear[0]) / per_segment)
     if count < 1:

@@ -289,7 +289,7 @@ def beyond_the_paper(rig: Robustness) -> list[str]:
         "",
         "The same controllers on config/realistic.yaml's rig: a 20-bit sin/cos encoder, "
         "IEPE accelerometers of 50 ug/sqrt(Hz), angular accelerometers, a 24-bit DAQ, an "
-        "inverter with a 1.5 kHz current loop and 150 us of delay, the tables identified "
+        "inverter with a 1.5 kHz current loop and 144 us of delay, the tables identified "
         "on that rig and then 10 % / 10 deg off. Block transport, 4 s runs measured over "
         "1.5-4 s by averaged order levels with the noise floor taken out (>=: the "
         "residual is at the sensors' floor, the attenuation a bound):",

@@ -124,7 +124,12 @@ def cases(preset: Rig) -> list[Rig]:
         Rig("DAQ (ADC, ranges)", sensors(
             adc_bits=s.adc_bits, accelerometer_range=s.accelerometer_range,
             angular_accelerometer_range=s.angular_accelerometer_range, **ideal_angles)),
-        Rig("inverter", inverter=preset.inverter),
+        Rig("inverter: current loop, delay", inverter=InverterParameters(
+            current_loop_bandwidth=preset.inverter.current_loop_bandwidth,
+            inverter_delay=preset.inverter.inverter_delay)),
+        Rig("inverter: torque limit, resolution", inverter=InverterParameters(
+            torque_limit=preset.inverter.torque_limit,
+            torque_resolution=preset.inverter.torque_resolution)),
         Rig("path model error", path_gain_error=preset.path_gain_error,
             path_phase_error=preset.path_phase_error),
         dataclasses.replace(preset, name="preset"),
@@ -257,7 +262,7 @@ def measure(groups: dict[str, list[Rig]], preset: Rig, params: RigParameters,
     rigs = {r.name: r for group in groups.values() for r in group}
     if any(not r.identify for r in rigs.values()) and "ideal" not in rigs:
         rigs["ideal"] = Rig("ideal")
-    phase = set(groups.get("phase", ()))
+    phase = {r.name for r in groups.get("phase", ())}
     with ProcessPoolExecutor(max_workers=workers) if workers > 1 else _Serial() as pool:
         own_tables = [r for r in rigs.values() if r.identify]
         log(f"identifying the secondary paths on {len(own_tables)} rig(s)")
@@ -326,12 +331,15 @@ def noise_floor(density: float, segment: float) -> float:
     return math.sqrt(2 * density**2 * HANN_NOISE_BANDWIDTH / segment)
 
 
-def quantisation_density(counts: int, period: float) -> float:
-    """The angular acceleration noise density [rad/s^2/sqrt(Hz)] of an encoder of
-    `counts` per revolution differentiated twice at the sample period [s]: the
-    quantisation error (uniform, variance q^2 / 12, q = 2 pi / counts) differenced
-    twice, (e_k - 2 e_(k-1) + e_(k-2)) / T^2, has variance 6 q^2 / 12 / T^4 = q^2 /
-    (2 T^4), spread over the band fs / 2 (white while the angle moves many counts per
-    sample)."""
+def quantisation_floor(counts: int, period: float, frequency: float,
+                       segment: float) -> float:
+    """The angular acceleration [rad/s^2] an order bin at `frequency` [Hz] carries from
+    an encoder of `counts` per revolution differentiated twice at the sample period
+    [s]: the quantisation error (uniform, variance q^2 / 12 with q = 2 pi / counts, white
+    over fs / 2 while the angle moves many counts per sample at random) through the
+    second difference (1 - e^(-j 2 pi f T))^2 / T^2, whose power gain is
+    16 sin^4(pi f T) / T^4: a high-pass, so the mesh orders see far less than the
+    band's mean q^2 / (2 T^4)."""
     q = 2 * math.pi / counts
-    return math.sqrt(q**2 / (2 * period**4) / (0.5 / period))
+    density_sq = (q**2 / 12) / (0.5 / period) * 16 * math.sin(math.pi * frequency * period) ** 4
+    return noise_floor(math.sqrt(density_sq) / period**2, segment)

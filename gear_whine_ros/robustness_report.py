@@ -23,7 +23,7 @@ from gear_whine_ros.robustness import (
     WINDOW_START,
     Robustness,
     noise_floor,
-    quantisation_density,
+    quantisation_floor,
 )
 
 REFERENCES = analysis.DB_REFERENCES
@@ -234,32 +234,40 @@ def _encoder_findings(study: Robustness, params: RigParameters, segment: float
         lines.append(f"- {c} reaches {NEEDED_DB:.0f} dB on its own error at every order "
                      + (f"from 2^{int(math.log2(need))} counts per revolution on."
                         if need else "at no resolution of the sweep."))
-    lines += ["", "| counts | q [rad] | q / T^2 [rad/s^2] | white-noise density "
-              "[rad/s^2/sqrt(Hz)] | A's residual at order 1 [rad/s^2] | its ratio to "
-              "the next finer encoder's |", "|---|---|---|---|---|---|"]
-    rows = []
+    lines += ["", "A's own error at orders 1 / 2 / 3 with the controller on, measured (the "
+              "order bins' RMS level, noise included), against what the counts' "
+              "quantisation alone puts in those bins (robustness.quantisation_floor: a white "
+              "error through the second difference), in rad/s^2:", "",
+              "| counts | q [rad] | q / T^2 [rad/s^2] | A's order levels, measured | "
+              "quantisation floor, predicted | measured / predicted |",
+              "|---|---|---|---|---|---|"]
+    orders = np.asarray(analysis.ORDERS, dtype=float)
     for rig in study.groups["encoder"]:
-        bits = round(math.log2(study.rigs[rig].sensors.encoder_counts))
-        run = study.runs[rig, "A"]
-        base = study.runs[rig, "baseline"].levels[OWN["A"]]
-        residual, at_floor = run.levels[OWN["A"]].level(base.floor)
-        q = 2 * math.pi / 2**bits
-        rows.append((bits, q, residual[0], at_floor[0]))
-    for i, (bits, q, residual, at_floor) in enumerate(rows):
-        ratio = rows[i + 1][2] if i + 1 < len(rows) else None
-        previous = f"{residual / ratio:.2f}" if ratio else "-"
-        lines.append(f"| 2^{bits} | {q:.3g} | {q / params.sensor_period**2:.3g} | "
-                     f"{quantisation_density(2**bits, params.sensor_period):.3g} | "
-                     f"{'<= ' if at_floor else ''}{residual:.3g} | {previous} |")
-    lines += ["", "Two more bits divide q by 4 (12 dB): where the residual follows the "
-              "counts (ratio near 4) the resolution limits the controller, by the double "
-              "differentiation. The white-noise density is the bound for an angle that "
-              "moves many counts per sample at random; at a steady speed the quantisation "
-              "error is a deterministic pattern (the increments alternate between two "
-              "counts), so the floor between the orders sits below it and the error "
-              "concentrates in tones. Below 2^14 counts the gear turns less than a few "
-              "counts per sample and the angular acceleration is mostly zeros and spikes "
-              "of q / T^2: no controller on it works."]
+        counts = study.rigs[rig].sensors.encoder_counts
+        q = 2 * math.pi / counts
+        measured = study.runs[rig, "A"].levels[OWN["A"]].measured
+        predicted = np.array([quantisation_floor(counts, params.sensor_period,
+                                                 h * params.mesh_frequency, segment)
+                              for h in orders])
+        lines.append(f"| 2^{round(math.log2(counts))} | {q:.3g} | "
+                     f"{q / params.sensor_period**2:.3g} | "
+                     + " / ".join(f"{m:.3g}" for m in measured) + " | "
+                     + " / ".join(f"{p:.3g}" for p in predicted) + " | "
+                     + " / ".join(f"{m / p:.2f}" for m, p in zip(measured, predicted,
+                                                                  strict=True)) + " |")
+    lines += ["", "Two more bits divide q by 4: the residual and the floor fall by 12 dB, "
+              "which is why the angular-acceleration controllers need fine encoders. The "
+              "count step reaches the error as q / T^2 (the DAQ's second difference over "
+              "T^2); the second difference is a high-pass, 16 sin^4(pi f T) in power, so "
+              "at the orders (f T = 0.02-0.06) the floor is 45-25 dB below the band's "
+              "mean q^2 / (2 T^4) and rises 12 dB per octave of frequency. Where the "
+              "measured level follows the prediction (ratio near 1) the encoder limits "
+              "the controller; a ratio below 1 means the error is not white there (at a "
+              "steady speed the increments alternate between two counts, a pattern the "
+              "vibration only partly dithers), above 1 that something else (the "
+              "controller's own residual, the other sensors) does. Below 2^14 counts the "
+              "gear turns only a few counts per sample and the angular acceleration is "
+              "mostly zeros and spikes of q / T^2: no controller on it works."]
     return lines
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gear_whine_ros import analysis
 from gear_whine_ros.cli import main as cli_main
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.robustness import (
@@ -20,6 +21,7 @@ from gear_whine_ros.robustness import (
     load_preset,
     measure,
     noise_floor,
+    quantisation_floor,
 )
 from gear_whine_ros.robustness_report import report
 
@@ -87,3 +89,21 @@ def test_robustness_refuses_a_used_directory_and_bad_workers(
     assert cli_main(["robustness", "--out", str(tmp_path / "new"), "--workers", "0"]) != 0
     assert "--workers 0" in capsys.readouterr().err
     assert not (tmp_path / "new").exists()
+
+
+def test_the_quantisation_floor_is_a_white_count_error_differenced_twice() -> None:
+    """A uniform error of one count step q, differenced twice over T^2 as the DAQ does:
+    its level in the order bins at 200 / 400 / 600 Hz is quantisation_floor's closed form
+    (16 sin^4(pi f T) of the white error's density, Hann's 1.5 bins) within 10 %; the
+    band's mean q^2 / (2 T^4) would overstate it by 25-44 dB."""
+    rate, teeth, counts = 10_000.0, 70, 2**20
+    q, period = 2 * np.pi / counts, 1 / rate
+    rng = np.random.default_rng(7)
+    error = rng.uniform(-q / 2, q / 2, 300_000)
+    alpha = np.diff(error, 2) / period**2
+    theta = 2 * np.pi * 200 / teeth * np.arange(len(alpha)) / rate
+    levels = analysis.order_levels(theta, alpha, teeth, segment_periods=SEGMENT_PERIODS)
+    predicted = [quantisation_floor(counts, period, 200.0 * h, SEGMENT_PERIODS / 200.0)
+                 for h in (1, 2, 3)]
+    print(f"\nmeasured {levels.measured}, predicted {np.array(predicted)}")
+    np.testing.assert_allclose(levels.measured, predicted, rtol=0.10)

@@ -3,9 +3,9 @@
 The paper's motor is ideal: M_d is the command. A drive forms it through its
 inverter, at every physics step of the plant (physics.kernel), in this order:
 
-1. the reference: the command clipped to +-`torque_limit` and rounded to the
-   reference's resolution `torque_resolution` (the units of the torque reference a
-   drive takes, e.g. CiA 402's 0x6071 in per mille of the rated torque);
+1. the reference: the command rounded to the reference's resolution
+   `torque_resolution` (the units of the torque reference a drive takes, e.g. CiA 402's
+   0x6071 in per mille of the rated torque) and clipped to +-`torque_limit`;
 2. the computation and PWM delay `inverter_delay`: a digital current controller acts on
    a sample one period old and the PWM holds its voltage for a period, 1.5 switching
    periods in all (Bae & Sul 2003, IEEE Trans. Ind. Appl. 39(3)); rounded to whole
@@ -47,8 +47,9 @@ class InverterParameters:
         "traction inverters switching at 10 kHz: 1-2 kHz (Harnefors & Nee 1998: an "
         "IMC-tuned PI loop is first order)", low=0.0, high=1e5)
     inverter_delay: float = _spec(
-        0.0, "s", "computation and PWM delay from command to voltage, whole physics steps "
-        "(0: none)", "1.5 switching periods (Bae & Sul 2003): 150 us at 10 kHz",
+        0.0, "s", "computation and PWM delay from command to voltage, rounded to whole "
+        "physics steps (0: none)", "1.5 switching periods (Bae & Sul 2003): 150 us at "
+        "10 kHz (13 steps of 11.1 us: 144 us)",
         low=0.0, high=MAX_DELAY)
     torque_limit: float = _spec(
         0.0, "N m", "largest magnitude of M_d (0: unlimited)", "the motor's peak torque", low=0.0,

@@ -403,12 +403,12 @@ def motor_torque(mc: np.ndarray, ms: np.ndarray, command: float, commit: bool) -
     (physics.inverter: reference, delay line, current loop); with `commit` the step is
     taken (the state advances), else only looked at."""
     r = command
-    limit = mc[inv.M_LIMIT]
-    if limit > 0.0:
-        r = min(max(r, -limit), limit)
     quantum = mc[inv.M_QUANTUM]
     if quantum > 0.0:
         r = math.floor(r / quantum + 0.5) * quantum
+    limit = mc[inv.M_LIMIT]
+    if limit > 0.0:  # after the rounding: never beyond the limit
+        r = min(max(r, -limit), limit)
     if ms[inv.S_STARTED] < 0.5:  # as if this reference had held for ever
         if not commit:
             return r
