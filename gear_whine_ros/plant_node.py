@@ -344,7 +344,7 @@ class PlantNode(Node):
                 while (now := time.perf_counter()) < due:  # and more until the tick is due
                     spin(due - now)
                 stamp = self.stamp(k)
-                command = self.latest.apply(stamp)  # the M_d applied from t_k on
+                command = self.latest.apply(stamp)  # the M_d commanded from t_k on
                 self.log_messages(self.latest.take_messages())
                 if k > 0:
                     applied = self.plant.drive_torque_now(command)
