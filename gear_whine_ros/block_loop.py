@@ -11,7 +11,9 @@ lock-step graph make, in their order (transport.py):
    harmonic coefficients, in force from the block's last sample on.
 
 So the offline runner and the node graph compute the same samples from the same calls.
-The first block runs under the PID's preset torque and no ripple.
+The first block runs under the PID's preset torque and no ripple. With profiles
+(physics.profiles) the block runs under the load torque of its start, and the PID
+answers with the set point of its end.
 """
 
 from __future__ import annotations
@@ -24,13 +26,15 @@ from gear_whine_ros.control.pid import PidSpeedController
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.motor import HarmonicRipple, MotorCommand
 from gear_whine_ros.physics.plant import Plant
+from gear_whine_ros.physics.profiles import ProfileSchedule
 
 
 class BlockLoop:
     """Plant + PID (+ FxLMS) stepped one block at a time (see the module docstring)."""
 
     def __init__(self, plant: Plant, pid: PidSpeedController, block_size: int,
-                 fxlms: FxlmsController | None = None, enable_tick: int = 2**62) -> None:
+                 fxlms: FxlmsController | None = None, enable_tick: int = 2**62,
+                 schedule: ProfileSchedule | None = None) -> None:
         if block_size < 1:
             raise ValueError(f"block_size must be >= 1, got {block_size}")
         self.plant = plant
@@ -41,11 +45,18 @@ class BlockLoop:
         self.error_column = ERROR_COLUMNS[fxlms.config.error_signal] if fxlms else 0
         self.command = MotorCommand(pid.output)
         self.ripple: HarmonicRipple | None = None
+        self.schedule = schedule if schedule is not None and not schedule.constant else None
 
     def step(self, extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """One block: (rows, applied) as Plant.step_block returns them."""
         first = self.plant.ticks + 1  # tick index of the block's first sample
+        if self.schedule is not None:
+            self.plant.set_load_torque(float(self.schedule.load_torque(self.plant.time)))
         rows, applied = self.plant.step_block(self.block_size, self.command, extra)
+        if self.schedule is not None:  # the next block starts at this block's end
+            self.pid.set_setpoint(float(self.schedule.gear_speed(self.plant.time)))
+            if (ahead := self.schedule.feedforward(self.plant.time)) is not None:
+                self.pid.set_feedforward(float(ahead))
         steady = self.pid.update_block(rows[:, kn.O_VEL])
         if self.fxlms is not None:
             self.fxlms.update_block(rows[:, kn.O_POS + 1], rows[:, kn.O_VEL + 1],

@@ -44,6 +44,26 @@ def _transport_arguments(p: argparse.ArgumentParser) -> None:
                         "(default 20)")
 
 
+def _profile_arguments(p: argparse.ArgumentParser) -> None:
+    """The speed and load profiles (the rig parameters speed_profile, load_profile)."""
+    p.add_argument("--speed-profile", metavar="SPEC",
+                   help="the mesh frequency [Hz] against time: constant:V, "
+                        "ramp:V0:V1:DURATION[:START], steps:T=V,... or FILE.csv (columns t, "
+                        "mesh_frequency); default the parameter files' mesh_frequency")
+    p.add_argument("--load-profile", metavar="SPEC",
+                   help="the load torque [N m] against time, written as --speed-profile "
+                        "(FILE.csv columns t, load_torque)")
+
+
+def _profiles(args: argparse.Namespace) -> dict[str, str]:
+    """The profile options given, as rig parameters (a CSV file by its absolute path)."""
+    from pathlib import Path
+
+    values = {"speed_profile": args.speed_profile, "load_profile": args.load_profile}
+    return {k: (str(Path(v).resolve()) if v.strip().lower().endswith(".csv") else v)
+            for k, v in values.items() if v is not None}
+
+
 def _fxlms_arguments(p: argparse.ArgumentParser) -> None:
     """The FxLMS options of simulate and whatif (read back by _fxlms_options)."""
     p.add_argument("--error-signal", choices=ERROR_SIGNAL_CHOICES,
@@ -89,6 +109,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--control-start", type=float, default=0.5, metavar="S",
                      help="baseline warm-up before the controller switches on [s]")
     _transport_arguments(sim)
+    _profile_arguments(sim)
 
     ana = sub.add_parser("analyze", help="order amplitudes, PSDs, TE, forces of a bag",
                          description="Analyse a rig bag over a steady window; print a table, "
@@ -138,6 +159,7 @@ def _parser() -> argparse.ArgumentParser:
                      help="ROS 2 namespace of every node and topic, e.g. /rig1 (default /); "
                           "rigs of different namespaces share a domain without cross-talk")
     _transport_arguments(rig)
+    _profile_arguments(rig)
     rig.add_argument("--compose", action="store_true",
                      help="the plant, PID and FxLMS nodes in one process (rig_container, "
                           "as a ROS 2 component container): no process switch per message")
@@ -302,6 +324,7 @@ def _simulate(args: argparse.Namespace) -> int:
         overrides["time_step"] = args.dt
     if args.rate is not None:
         overrides["sensor_rate"] = args.rate
+    overrides.update(_profiles(args))
     params, gains = _load(args.config, overrides)
     transport = _transport(args)
     control = _control(args, params, transport)
@@ -436,7 +459,7 @@ def _rig(args: argparse.Namespace) -> int:
                   Path(args.params) if args.params else None, args.domain_id,
                   echo=not args.quiet, foxglove=args.foxglove, transport=args.transport,
                   block_size=args.block_size, compose=args.compose,
-                  namespace=args.namespace)
+                  namespace=args.namespace, profiles=_profiles(args))
     failed = {name: code for name, code in run.exit_codes.items() if code not in (0, None)}
     if run.exit_codes.get("plant_node") != 0 or not run.bag.is_dir():
         print(f"rig: the plant stopped with exit code {run.exit_codes.get('plant_node')}; "

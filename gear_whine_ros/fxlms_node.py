@@ -136,11 +136,11 @@ class FxlmsNode(LifecycleNode):
                                                                   self.transport.blocks))
         if table and (message := command_path_mismatch(table, self.transport.blocks)):
             self.get_logger().warning(message)
+        start, speeds = rig.at_start.mesh_frequency, rig.profiles.speed.range
         self.controller = FxlmsController(config, path, rig.sensor_period, rig.teeth_gear,
-                                          rig.mesh_frequency)
+                                          start, speeds)
         # Compile (or load) the update before the node appears on the graph (see pid_node).
-        warm = FxlmsController(config, path, rig.sensor_period, rig.teeth_gear,
-                               rig.mesh_frequency)
+        warm = FxlmsController(config, path, rig.sensor_period, rig.teeth_gear, start, speeds)
         (Observer(warm) if observer else warm).update(0.0, 0.0, 0.0)
         warm.update_block(np.zeros(1), np.zeros(1), np.zeros(1), 1, 1)
         warm.harmonic_ripple(0.0)

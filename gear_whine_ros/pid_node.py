@@ -44,7 +44,10 @@ class PidNode(Node):
         gains = declare(self, PidGains)
         self.transport = declare(self, Transport)
         g = gear_geometry(rig)
-        target = 2.0 * math.pi * rig.mesh_frequency / rig.teeth_gear
+        start = rig.at_start  # the profiles' first point
+        target = 2.0 * math.pi * start.mesh_frequency / rig.teeth_gear
+        # The set point follows the speed profile, at each answered block's last sample.
+        self.schedule = None if rig.profiles.constant else rig.profiles
         self.block = self.transport.control_block
         period = rig.sensor_period * self.block
         check_loop_rate(gains, rig.motor_side_inertia, period)
@@ -52,8 +55,11 @@ class PidNode(Node):
         # Compile (or load) the update now, before the node appears on the graph: a
         # first tick that waits seconds for numba would look like a silent node.
         PidSpeedController(gains, target, period).update_block(np.full(self.block, target))
+        if self.schedule is not None and (ahead := self.schedule.feedforward(0.0)) is not None:
+            self.pid.set_feedforward(float(ahead))  # the load profile's (physics.profiles)
         if rig.start == "feedforward":
-            self.pid.preset(rig.load_torque * g.base_radius_gear / g.base_radius_pinion, target)
+            self.pid.preset(start.load_torque * g.base_radius_gear / g.base_radius_pinion,
+                            target)
         self.publisher = self.create_publisher(WrenchStamped, STEADY_TORQUE.relative,
                                                qos(STEADY_TORQUE))
         self.wire = TickWire()
@@ -71,6 +77,10 @@ class PidNode(Node):
         speeds = rows[:, DRIVE_SPEED]
         if not np.all(np.isfinite(speeds)):
             self._report_bad()
+        if self.schedule is not None:  # the next block starts at this block's last sample
+            self.pid.set_setpoint(float(self.schedule.gear_speed(rows[-1, 0])))
+            if (ahead := self.schedule.feedforward(rows[-1, 0])) is not None:
+                self.pid.set_feedforward(float(ahead))
         torque = self.pid.update_block(speeds)  # a non-finite speed holds the output
         self.publisher.publish(self.wire.torque(STEADY_TORQUE.name, stamp_ns(rows[-1, 0]),
                                                 torque))

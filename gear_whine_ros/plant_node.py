@@ -95,6 +95,7 @@ class PlantNode(Node):
         sensors = declare(self, SensorParameters)
         inverter = declare(self, InverterParameters)
         self.plant = Plant(self.rig, sensors=sensors, inverter=inverter)
+        self.schedule = None if self.rig.profiles.constant else self.rig.profiles
         self.plant.reset()
         warm = Plant(self.rig)  # compile before appearing on the graph (pid_node)
         warm.step_row(0.0)
@@ -237,6 +238,7 @@ class PlantNode(Node):
         command = MotorCommand(self.initial_steady)
         window = self.options.recorder_window * self.period_ns
         while not stopped() and (last is None or self.plant.ticks < last):
+            self.load_for_next_call()
             rows, applied = self.plant.step_block(self.block, command)
             stamp = self.stamp(self.plant.ticks)
             self.gate.start_tick(stamp)
@@ -255,6 +257,7 @@ class PlantNode(Node):
         k = 0
         while not stopped() and (last is None or k < last):
             k += 1
+            self.load_for_next_call()
             row = self.plant.step_row(command)
             stamp = self.stamp(k)
             self.gate.start_tick(stamp)
@@ -271,6 +274,11 @@ class PlantNode(Node):
             self.ticks = k
             if self.options.recorder and stamp - self.progress > window:
                 self.wait_for_recorder(spin, stopped, stamp - window)
+
+    def load_for_next_call(self) -> None:
+        """The load profile's M_L at the start of the next block (tick), held over it."""
+        if self.schedule is not None:
+            self.plant.set_load_torque(float(self.schedule.load_torque(self.plant.time)))
 
     def answers(self, spin, stopped, stamp: int) -> None:
         """Lock-step: wait for every active controller's answer to the tick at `stamp`."""
@@ -303,6 +311,7 @@ class PlantNode(Node):
                 command = self.motor_command(self.latest.held, self.latest.gain,
                                              self.latest.fading)
                 age = self.command_age(start_stamp)
+                self.load_for_next_call()
                 rows, applied = self.plant.step_block(self.block, command)
                 self.published_at[(self.plant.ticks // self.block) % LATENCY_RING] = \
                     time.perf_counter()
@@ -352,6 +361,7 @@ class PlantNode(Node):
                     self.outputs.gather(k * period, row, *self.held_torques(), applied)
                 age = self.command_age(stamp)
                 k += 1
+                self.load_for_next_call()
                 row = self.plant.step_row(command)
                 stamp = self.stamp(k)
                 self.published_at[k % LATENCY_RING] = time.perf_counter()

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+import numpy as np
 import yaml
 
 from gear_whine_ros.config import qualified_name
@@ -78,7 +79,8 @@ class RigRun:
 
 def _overrides(out: Path, mode: str, duration: float, rate: float | None,
                foxglove: int | None = None, transport: str | None = None,
-               block_size: int | None = None, namespace: str = "/") -> dict:
+               block_size: int | None = None, namespace: str = "/",
+               profiles: dict[str, str] | None = None) -> dict:
     plant = {"mode": mode, "duration": float(duration),
              "summary_file": str((out / "plant_summary.json").resolve())}
     # The FxLMS is a managed node: brought to active at start (a CAN drive enabled).
@@ -93,6 +95,9 @@ def _overrides(out: Path, mode: str, duration: float, rate: float | None,
         if value is not None:
             for name in ("plant_node", "pid_node", "fxlms_node", "recorder_node"):
                 sections.setdefault(name, {})[key] = value
+    for key, value in (profiles or {}).items():  # the rig's nodes (not the recorder)
+        for name in ("plant_node", "pid_node", "fxlms_node"):
+            sections.setdefault(name, {})[key] = value
     # Fully qualified: rcl applies a section named plant_node to /plant_node only.
     return {qualified_name(namespace, name): {"ros__parameters": values}
             for name, values in sections.items()}
@@ -174,8 +179,8 @@ def _environment(domain_id: int | None) -> dict[str, str]:
 def prepare(controller: str, duration: float, out: Path, mode: str = "lockstep",
             rate: float | None = None, params: Path | None = None,
             foxglove: int | None = None, transport: str | None = None,
-            block_size: int | None = None,
-            namespace: str = "/") -> tuple[list[Path], GraphSetup]:
+            block_size: int | None = None, namespace: str = "/",
+            profiles: dict[str, str] | None = None) -> tuple[list[Path], GraphSetup]:
     """Check everything and write overrides.yaml; nothing is started yet.
 
     foxglove: the live view's port (None: no live view); one in use is refused here,
@@ -197,7 +202,7 @@ def prepare(controller: str, duration: float, out: Path, mode: str = "lockstep",
     if params is not None:
         files.append(Path(params))
     overrides = _overrides(out, mode, duration, rate, foxglove, transport, block_size,
-                           namespace)
+                           namespace, profiles)
     out.mkdir()
     (out / "logs").mkdir()
     override_file = out / "overrides.yaml"
@@ -211,20 +216,30 @@ def prepare(controller: str, duration: float, out: Path, mode: str = "lockstep",
             path.unlink() if path.is_file() else path.rmdir()
         out.rmdir()
         raise
-    _warn_inverter(setup)
+    _check_table(setup)
     return files, setup
 
 
-def _warn_inverter(setup: GraphSetup) -> None:
-    """Warn when the FxLMS's table holds another inverter than the plant's: the
-    inverter's delay and current loop are part of the secondary path."""
+def _check_table(setup: GraphSetup) -> None:
+    """The FxLMS's table against the rig, before anything starts: it must cover the
+    orders over the speed profile's range (an error), and it should hold the plant's
+    inverter, whose delay and current loop are part of the secondary path (a warning)."""
     if setup.fxlms is None:
         return
+    from gear_whine_ros.control.secondary_path import load_secondary_path
     from gear_whine_ros.identification import inverter_mismatch
     from gear_whine_ros.resources import secondary_path_file
 
     table = (setup.fxlms_options.get("secondary_path")
              or secondary_path_file(setup.fxlms.error_signal, setup.transport.blocks))
+    lo, hi = setup.rig.profiles.speed.range
+    orders = np.array(setup.fxlms.harmonics, dtype=float)
+    path = load_secondary_path(table)
+    if (gap := path.missing(np.concatenate([orders * lo, orders * hi]))):
+        raise InputFileError(
+            f"secondary path {table}: covers {path.frequency[0]:g}-{path.frequency[-1]:g} "
+            f"Hz; the speed profile reaches mesh {lo:g}-{hi:g} Hz, whose orders need "
+            f"{', '.join(f'{f:g}' for f in gap)} Hz")
     if (message := inverter_mismatch(str(table), setup.inverter)) is not None:
         warnings.warn(message, stacklevel=3)
 
@@ -234,7 +249,7 @@ def run_rig(controller: str, duration: float, out: Path, mode: str = "lockstep",
             domain_id: int | None = None, echo: bool = True,
             foxglove: int | None = None, transport: str | None = None,
             block_size: int | None = None, compose: bool = False,
-            namespace: str = "/") -> RigRun:
+            namespace: str = "/", profiles: dict[str, str] | None = None) -> RigRun:
     """Start the graph, wait for the plant to finish, stop the rest; see the module doc.
 
     foxglove: a port to run the live view (foxglove_node) on as well; None: without.
@@ -244,7 +259,7 @@ def run_rig(controller: str, duration: float, out: Path, mode: str = "lockstep",
     """
     out = Path(out)
     files, setup = prepare(controller, duration, out, mode, rate, params, foxglove,
-                           transport, block_size, namespace)
+                           transport, block_size, namespace, profiles)
     env = _environment(domain_id)
     run = RigRun(out, controller, setup)
     slowest = SLOWEST_LOCKSTEP if mode == "lockstep" else 0.5

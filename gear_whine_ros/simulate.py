@@ -30,6 +30,7 @@ from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.inverter import InverterParameters
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import MESH, Plant
+from gear_whine_ros.physics.profiles import Profile, ProfileSchedule
 from gear_whine_ros.physics.sensors import SensorParameters
 from gear_whine_ros.progress import Progress
 from gear_whine_ros.topics import MESH_FIELDS
@@ -53,11 +54,13 @@ class RunningSummary:
     (about 0.2 s from rest), and still half of a short run.
     """
 
-    def __init__(self, window_start: float, teeth_gear: int) -> None:
+    def __init__(self, window_start: float, teeth_gear: int,
+                 speed: Profile | None = None) -> None:
         self.window_start = window_start
         self.teeth_gear = teeth_gear
+        self.speed = speed  # the set point's profile: its mean over the window is the target
         self.count = 0
-        self._sums = np.zeros(4)  # gear speed, F_N, friction loss, T_s
+        self._sums = np.zeros(5)  # gear speed, F_N, friction loss, T_s, target mesh freq.
         self._te = [math.inf, -math.inf]
         self._fn = [math.inf, -math.inf]
 
@@ -69,8 +72,10 @@ class RunningSummary:
         te = r[:, MESH_COLUMN["transmission_error"]]
         fn = r[:, MESH_COLUMN["normal_force"]]
         self.count += len(r)
+        target = self.speed.at(times[keep]).sum() if self.speed is not None else 0.0
         self._sums += [r[:, kn.O_VEL + 1].sum(), fn.sum(),
-                       r[:, MESH_COLUMN["friction_power_loss_mean"]].sum(), steady[keep].sum()]
+                       r[:, MESH_COLUMN["friction_power_loss_mean"]].sum(), steady[keep].sum(),
+                       target]
         self._te = [min(self._te[0], te.min()), max(self._te[1], te.max())]
         self._fn = [min(self._fn[0], fn.min()), max(self._fn[1], fn.max())]
 
@@ -83,6 +88,7 @@ class RunningSummary:
             "normal_force_pp_n": float(self._fn[1] - self._fn[0]),
             "friction_loss_mean_w": float(mean[2]),
             "steady_torque_mean_nm": float(mean[3]),
+            "target_mesh_frequency_hz": float(mean[4]) if self.speed is not None else math.nan,
         }
 
 
@@ -115,9 +121,11 @@ class SimulationResult:
         return self.rows[:, MESH_COLUMN[name]]
 
     def summary(self) -> dict[str, float]:
+        target = self.figures.get("target_mesh_frequency_hz", math.nan)
         return {**self.figures, "duration_s": self.duration, "wall_time_s": self.wall_time,
                 "real_time_factor": self.real_time_factor,
-                "target_mesh_frequency_hz": self.params.mesh_frequency}
+                "target_mesh_frequency_hz": (self.params.mesh_frequency if math.isnan(target)
+                                             else target)}
 
 
 def check_output_dir(out: str | Path) -> Path:
@@ -132,14 +140,20 @@ def check_output_dir(out: str | Path) -> Path:
 
 
 def check_pid_can_hold(plant: Plant, gains: PidGains) -> None:
-    """Refuse a load the PID's output limits cannot balance (the rig would run away)."""
-    needed = plant.static_drive_torque
-    if not gains.output_min < needed < gains.output_max:
-        raise ParameterError(
-            f"parameter 'load_torque' = {plant.params.load_torque:g} N m needs a steady "
-            f"drive torque of {needed:.4g} N m, outside the PID output limits "
-            f"({gains.output_min:g}, {gains.output_max:g}) N m (output_min, output_max)"
-        )
+    """Refuse a load (anywhere on the load profile) the PID's output limits cannot
+    balance (the rig would run away)."""
+    ratio = plant.geometry.base_radius_gear / plant.geometry.base_radius_pinion
+    profile = plant.params.profiles.load
+    for load in profile.range:
+        needed = load * ratio
+        if not gains.output_min < needed < gains.output_max:
+            what = (f"parameter 'load_torque' = {load:g} N m" if profile.constant
+                    else f"the load profile's {load:g} N m")
+            raise ParameterError(
+                f"{what} needs a steady drive torque of {needed:.4g} N m, outside the PID "
+                f"output limits ({gains.output_min:g}, {gains.output_max:g}) N m "
+                "(output_min, output_max)"
+            )
 
 
 @dataclass(frozen=True)
@@ -195,12 +209,16 @@ def simulate(
     check_loop_rate(gains, params.motor_side_inertia, plant.period * transport.control_block)
     pid = PidSpeedController(gains, plant.target_gear_speed,
                              plant.period * transport.control_block)
+    schedule = params.profiles
+    if (ahead := schedule.feedforward(0.0)) is not None:
+        pid.set_feedforward(float(ahead))  # the load profile's (physics.profiles)
     if params.start == "feedforward":
         pid.preset(plant.static_drive_torque, plant.target_gear_speed)
     fxlms = None
     if control is not None:
         fxlms = FxlmsController(control.config, control.secondary_path, plant.period,
-                                params.teeth_gear, params.mesh_frequency)
+                                params.teeth_gear, plant.at_start.mesh_frequency,
+                                schedule.speed.range)
         if control.initial_weights is not None:
             fxlms.weights[:] = control.initial_weights
         fxlms.adapting = control.adapt
@@ -210,14 +228,16 @@ def simulate(
         unit = "physics steps" if transport.blocks else "ticks"
         raise ValueError(f"injection has {len(injection)} values, the run {ticks * per} "
                          f"{unit}")
-    summary = RunningSummary(min(0.5, 0.5 * ticks * plant.period), params.teeth_gear)
+    summary = RunningSummary(min(0.5, 0.5 * ticks * plant.period), params.teeth_gear,
+                             schedule.speed)
     weight_fields = fxlms.weight_fields() if fxlms is not None else None
     writer = (RigBagWriter(check_output_dir(out), weight_fields=weight_fields)
               if out is not None else None)
     bar = Progress(ticks * plant.period, "simulate") if progress else None
     batches = (_block_batches(plant, pid, fxlms, enable_tick, transport.block_size, ticks,
-                              injection) if transport.blocks
-               else _sample_batches(plant, pid, fxlms, enable_tick, ticks, injection))
+                              injection, schedule) if transport.blocks
+               else _sample_batches(plant, pid, fxlms, enable_tick, ticks, injection,
+                                    schedule))
     kept: list[Ticks] = []
     start = time.perf_counter()
     try:
@@ -255,10 +275,11 @@ def _stamps(first: int, n: int, period: float) -> np.ndarray:
 
 
 def _sample_batches(plant: Plant, pid: PidSpeedController, fxlms: FxlmsController | None,
-                    enable_tick: int, ticks: int, injection: np.ndarray | None
-                    ) -> Iterator[Ticks]:
+                    enable_tick: int, ticks: int, injection: np.ndarray | None,
+                    schedule: ProfileSchedule) -> Iterator[Ticks]:
     """Per-sample transport: the compiled closed loop, BATCH_TICKS ticks per call."""
-    loop = ClosedLoop(plant, pid, fxlms, enable_tick=enable_tick if fxlms else 0)
+    loop = ClosedLoop(plant, pid, fxlms, enable_tick=enable_tick if fxlms else 0,
+                      schedule=schedule)
     n = min(ticks, BATCH_TICKS)
     rows, steady, ripple = np.zeros((n, kn.N_OUT)), np.zeros(n), np.zeros(n)
     drive = np.zeros(n)
@@ -278,9 +299,10 @@ def _sample_batches(plant: Plant, pid: PidSpeedController, fxlms: FxlmsControlle
 
 def _block_batches(plant: Plant, pid: PidSpeedController, fxlms: FxlmsController | None,
                    enable_tick: int, block_size: int, ticks: int,
-                   injection: np.ndarray | None) -> Iterator[Ticks]:
+                   injection: np.ndarray | None, schedule: ProfileSchedule
+                   ) -> Iterator[Ticks]:
     """Block transport: BlockLoop block by block, records joined as the plant node does."""
-    loop = BlockLoop(plant, pid, block_size, fxlms, enable_tick)
+    loop = BlockLoop(plant, pid, block_size, fxlms, enable_tick, schedule)
     assembler = TickAssembler(len(fxlms.weights) if fxlms else 0)
     joiner = RecordJoiner()
     per_block = block_size * plant.steps

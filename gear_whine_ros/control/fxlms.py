@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gear_whine_ros.control.secondary_path import SecondaryPath
-from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.errors import InputFileError, ParameterError
 from gear_whine_ros.jit import kernel_jit
 from gear_whine_ros.physics.motor import MAX_ORDER, HarmonicRipple
 
@@ -271,19 +271,32 @@ class FxlmsController:
     """The FxLMS controller for one error signal; call :meth:`update` once per sample."""
 
     def __init__(self, config: FxlmsConfig, path: SecondaryPath, period: float,
-                 teeth_gear: int, mesh_frequency: float) -> None:
+                 teeth_gear: int, mesh_frequency: float,
+                 mesh_range: tuple[float, float] | None = None) -> None:
+        """mesh_range: the lowest and highest mesh frequency [Hz] a speed profile reaches
+        (default: mesh_frequency only); the table must cover the orders over all of it
+        and the step size must suit its lowest speed."""
         if not (math.isfinite(period) and period > 0):
             raise ParameterError(f"fxlms period {period!r} must be > 0 s")
-        orders = np.array(config.harmonics, dtype=float) * mesh_frequency
-        path.require(orders, config.error_signal)
+        lo, hi = mesh_range or (mesh_frequency, mesh_frequency)
+        harmonics = np.array(config.harmonics, dtype=float)
+        orders = np.unique(np.concatenate([harmonics * lo, harmonics * hi]))
+        try:
+            path.require(orders, config.error_signal)
+        except InputFileError as exc:
+            if mesh_range is None or lo == hi:
+                raise
+            raise InputFileError(f"{exc} (the speed profile reaches mesh {lo:g}-{hi:g} Hz)"
+                                 ) from None
         if np.min(np.abs(path(orders))) <= 0.0:
             raise ParameterError(f"{path.source or 'secondary path'}: zero gain at a targeted "
                                  "order, the controller cannot act there")
-        bound = step_size_bound(mesh_frequency, path, config.harmonics)
+        bound = min(step_size_bound(f, path, config.harmonics) for f in {lo, hi})
         if config.step_size > bound:
+            at = f"{lo:g}" if lo == hi else f"{lo:g}-{hi:g}"
             raise ParameterError(
                 f"fxlms parameter 'step_size' = {config.step_size:g} 1/s is outside the allowed "
-                f"range (0, {bound:.3g}] 1/s for {config.error_signal} at {mesh_frequency:g} Hz "
+                f"range (0, {bound:.3g}] 1/s for {config.error_signal} at {at} Hz "
                 "(see control/fxlms.py: averaging and out-of-band loop gain)"
             )
         self.config = config

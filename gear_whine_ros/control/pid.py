@@ -191,6 +191,20 @@ class PidSpeedController:
         """Start in the steady state: the integrator carries the torque that holds the load."""
         self.reset(speed=speed, integral=steady_torque - self.feedforward)
 
+    def set_setpoint(self, setpoint: float) -> None:
+        """The set point [rad/s] from the next update on (a speed profile's value)."""
+        if not math.isfinite(setpoint):
+            raise ParameterError(f"pid set point {setpoint!r} must be finite")
+        self.setpoint = setpoint
+        self.coefficients[C_SETPOINT] = setpoint
+
+    def set_feedforward(self, torque: float) -> None:
+        """The feed-forward T_ff [N m] from the next update on (a load profile's)."""
+        if not math.isfinite(torque):
+            raise ParameterError(f"pid feed-forward {torque!r} must be finite")
+        self.feedforward = torque
+        self.coefficients[C_FF] = torque
+
     def update(self, speed: float) -> float:
         """New steady torque T_s [N m] from the measured drive speed [rad/s]."""
         return pid_update(self.coefficients, self.state, float(speed))

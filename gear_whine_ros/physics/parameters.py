@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.physics.profiles import ProfileSchedule, schedule_of
 
 INF = math.inf
 
@@ -136,6 +137,13 @@ class RigParameters:
                                low=-1e4, high=1e4)
     mesh_frequency: float = _spec(200.0, "Hz", "target mesh frequency (PID set point)",
                                   "paper 4", **POSITIVE, high=5000.0)
+    speed_profile: str = _spec("", "profile", "the mesh frequency against time: constant[:V], "
+                               "ramp:V0:V1:DURATION[:START], steps:T=V,... or a CSV file "
+                               "(t, mesh_frequency); empty: mesh_frequency throughout",
+                               "physics/profiles.py")
+    load_profile: str = _spec("", "profile", "the load torque against time, written as "
+                              "speed_profile (CSV: t, load_torque); empty: load_torque "
+                              "throughout", "physics/profiles.py")
 
     # --- numerics and data acquisition ---------------------------------------------------
     time_step: float = _spec(1.0 / 90000.0, "s",
@@ -155,6 +163,22 @@ class RigParameters:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             _check(f, getattr(self, f.name))
+        _ = self.profiles  # a malformed profile is refused here, naming it
+
+    @property
+    def profiles(self) -> ProfileSchedule:
+        """The set point's and the load's profiles (physics.profiles)."""
+        return schedule_of(self.speed_profile, self.load_profile, self.mesh_frequency,
+                           self.load_torque, self.teeth_gear, self.teeth_pinion)
+
+    @property
+    def at_start(self) -> RigParameters:
+        """These parameters at t = 0 of their profiles (the plant's initial steady
+        state and the PID's preset follow them)."""
+        schedule = self.profiles
+        return self.replace(mesh_frequency=schedule.speed.start,
+                            load_torque=schedule.load.start, speed_profile="",
+                            load_profile="")
 
     # Derived quantities used across the package --------------------------------------
     @property
@@ -267,5 +291,7 @@ def _allowed(meta: Mapping[str, Any]) -> str:
         return ", ".join(meta["choices"])
     if meta["unit"] == "path":
         return "file"
+    if meta["unit"] == "profile":
+        return "a profile"
     bracket = "(" if meta["low_open"] else "["
     return f"{bracket}{meta['low']:g}, {meta['high']:g}]"

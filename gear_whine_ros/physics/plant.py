@@ -101,6 +101,8 @@ class Plant:
                  sensors: SensorParameters | None = None,
                  inverter: InverterParameters | None = None) -> None:
         self.params = params
+        self.at_start = params.at_start  # the operating point at t = 0 of the profiles
+        self.load_torque = self.at_start.load_torque  # [N m] M_L over the next call
         self.sensor_params = sensors or SensorParameters()
         self.inverter_params = inverter or InverterParameters()
         self.geometry: GearGeometry = gear_geometry(params)
@@ -131,13 +133,13 @@ class Plant:
     @property
     def target_gear_speed(self) -> float:
         """Gear speed [rad/s] at the target mesh frequency: 2 pi f_mesh / z_g."""
-        return 2.0 * math.pi * self.params.mesh_frequency / self.params.teeth_gear
+        return 2.0 * math.pi * self.at_start.mesh_frequency / self.params.teeth_gear
 
     @property
     def static_drive_torque(self) -> float:
         """Drive torque [N m] that balances M_L without friction: M_L r_bg / r_bp."""
         g = self.geometry
-        return self.params.load_torque * g.base_radius_gear / g.base_radius_pinion
+        return self.at_start.load_torque * g.base_radius_gear / g.base_radius_pinion
 
     def reset(self, start: str | None = None) -> None:
         """Set the initial state: 'rest' or 'feedforward' (default: the parameter `start`)."""
@@ -160,13 +162,14 @@ class Plant:
             self.daq[kn.DAQ_INTEGRALS + 2 * j + 1] = value * t
         self.ticks = 0
         self._held = 0.0
+        self.load_torque = self.at_start.load_torque
         self.sensors = SensorModel(self.sensor_params, self.period)  # its noise from the seed
         self.motor_c = self.inverter_params.coefficients(self.h)
         self.motor_s = self.inverter_params.state(self.h)
 
     def set_steady_state(self, y: np.ndarray) -> None:
         """Static equilibrium under M_L at the target speed (friction and damping aside)."""
-        p, g = self.params, self.geometry
+        p, g = self.at_start, self.geometry
         w_g = self.target_gear_speed
         w_p = w_g * g.base_radius_gear / g.base_radius_pinion
         f_n = p.load_torque / g.base_radius_pinion
@@ -180,6 +183,12 @@ class Plant:
         y[8], y[9], y[10], y[11] = w_g, w_g, w_p, w_p
 
     # -- stepping -------------------------------------------------------------------------
+    def set_load_torque(self, value: float) -> None:
+        """M_L [N m] from the next call on (a load profile's value)."""
+        if not math.isfinite(value):
+            raise ValueError(f"load torque must be finite, got {value!r}")
+        self.load_torque = float(value)
+
     @property
     def time(self) -> float:
         return self.ticks * self.period
@@ -191,7 +200,7 @@ class Plant:
             raise ValueError(f"drive torque must be finite, got {drive_torque!r}")
         row = self.row if out is None else out
         self.substeps_taken += kn.sample_period(
-            self.state, self.daq, self.steps, self.h, drive_torque, self.params.load_torque,
+            self.state, self.daq, self.steps, self.h, drive_torque, self.load_torque,
             self.p, self.kx, self.kc, self.kz, self.work, row, self.motor_c, self.motor_s,
         )
         self.ticks += 1
@@ -221,7 +230,7 @@ class Plant:
         mode, orders, w, joint, teeth, gain, limit, at, held, before = self._ripple(
             command.ripple)
         self.substeps_taken += kn.run_block(
-            self.state, self.daq, self.steps, self.h, self.params.load_torque, self.p,
+            self.state, self.daq, self.steps, self.h, self.load_torque, self.p,
             self.kx, self.kc, self.kz, self.work, command.steady, command.fade0,
             command.fade_step, mode, orders, w, joint, teeth, gain, limit, at, held, before,
             extra, rows, applied, self.motor_c, self.motor_s)
@@ -282,7 +291,7 @@ class Plant:
             raise ValueError("drive torque must be finite")
         out = np.zeros((len(m_d), kn.N_OUT))
         self.substeps_taken += kn.run_open_loop(
-            self.state, self.daq, self.steps, self.h, m_d, self.params.load_torque, self.p,
+            self.state, self.daq, self.steps, self.h, m_d, self.load_torque, self.p,
             self.kx, self.kc, self.kz, self.work, out, self.motor_c, self.motor_s,
         )
         self.ticks += len(m_d)
@@ -335,7 +344,7 @@ class Plant:
         """Warn when the operating point lies outside the range the friction fit is used in."""
         if self.params.friction == "none":
             return
-        g, p = self.geometry, self.params
+        g, p = self.geometry, self.at_start
         rho_g, rho_p = g.ac, g.ae - g.ac
         radius = rho_g * rho_p / g.ae
         e_star = reduced_modulus(p.youngs_modulus, p.poisson_ratio)

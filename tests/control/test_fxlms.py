@@ -210,3 +210,12 @@ def test_bad_options_are_refused() -> None:
                    {"path_phase_error": 181.0}):
         with pytest.raises(ParameterError):
             FxlmsConfig(**kwargs)
+
+
+def test_a_speed_profile_must_stay_within_the_table() -> None:
+    """The orders over the whole range a speed profile reaches: 100-400 Hz of mesh needs
+    order 3 at 1200 Hz, past the table's 1000 Hz."""
+    FxlmsController(FxlmsConfig(), table(), DT, TEETH, 100.0, (100.0, 300.0))
+    with pytest.raises(InputFileError, match=r"need 1200 Hz \(the speed profile reaches "
+                                             r"mesh 100-400 Hz\)"):
+        FxlmsController(FxlmsConfig(), table(), DT, TEETH, 100.0, (100.0, 400.0))

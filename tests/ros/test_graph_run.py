@@ -47,6 +47,7 @@ REPO = Path(__file__).resolve().parents[2]
 DOMAIN_LOCKSTEP, DOMAIN_REALTIME, DOMAIN_KILL, DOMAIN_REPEAT = 178, 179, 180, 181
 DOMAIN_NOISY = 161
 DOMAIN_NOISY_SAMPLES = 162
+DOMAIN_PROFILES = 163
 DURATION = 1.0  # [s] simulated: 0.5 s baseline, 0.5 s controller B
 TICKS = 10_000
 
@@ -173,6 +174,29 @@ def test_lockstep_graph_equals_the_offline_runner_with_noisy_sensors_and_an_inve
                                for t in (DRIVE_TORQUE, STEADY_TORQUE, TORQUE_RIPPLE))
     # /drive/torque is what the inverter applied (delayed, lagging), not the command.
     assert np.max(np.abs(applied - (steady + ripple))) > 0.01
+
+
+def test_lockstep_graph_equals_the_offline_runner_along_speed_and_load_profiles(
+        tmp_path: Path) -> None:
+    """A short run-up and a load step given as gear-whine rig's options: every node
+    follows them at the same instants as the offline runner (the plant's load, the
+    PID's set point and feed-forward), sample for sample."""
+    profiles = {"speed_profile": "ramp:200:230:0.2:0.05", "load_profile": "steps:0.15=25"}
+    run = run_rig("B", 0.3, tmp_path / "profiles", domain_id=DOMAIN_PROFILES, echo=False,
+                  profiles=profiles)
+    assert run.exit_codes["plant_node"] == 0, run.out / "logs"
+    signal_b = CONTROLLERS["B"]
+    control = Control(FxlmsConfig(error_signal=signal_b),
+                      load_secondary_path(secondary_path_file(signal_b, True)),
+                      start_time=0.5)
+    offline = tmp_path / "offline"
+    simulate(RigParameters(**profiles), 0.3, out=offline, progress=False, control=control,
+             transport=Transport())
+    worst = _largest_difference(run.bag, offline)
+    print(f"\nprofiles, graph vs offline: largest sample difference {worst:g}")
+    assert worst <= 1e-9
+    speed = analysis.load(run.bag).gear_speed
+    assert float(np.mean(speed[-100:])) * 70 / (2 * np.pi) > 225.0  # it did run up
 
 
 def test_lockstep_is_deterministic(lockstep_b, transport: Transport, tmp_path: Path) -> None:
