@@ -83,3 +83,22 @@ def test_the_two_command_paths_differ_by_the_hold() -> None:
         lag = np.degrees(np.angle(harmonic(f) / held(f)))
         print(f"order {order}: held-sample path lags the harmonic one by {lag:.2f} deg")
         assert 0.6 * 180 * f * 1e-4 < lag < 180 * f * 1e-4
+
+
+def test_one_table_holds_across_speed_and_load() -> None:
+    """The secondary paths identified at mesh 100 and 300 Hz, and at 10 and 40 N m, are
+    the shipped table's (mesh 200 Hz, 20 N m) over 100-900 Hz (orders 1-3 of a 100-300 Hz
+    run-up) within 0.1 dB and 0.5 deg: the FxLMS needs no table per speed or load; it
+    reads the one table at the orders' frequencies as the speed moves."""
+    f = np.arange(100.0, 901.0, 20.0)
+    signals = ("gear_angular_acceleration", "gear_bearing_loa", "pinion_angular_acceleration")
+    worst_db = worst_deg = 0.0
+    for changed in ({"mesh_frequency": 100.0}, {"mesh_frequency": 300.0},
+                    {"load_torque": 10.0}, {"load_torque": 40.0}):
+        paths = identify(RigParameters(**changed), signals=signals, transport=Transport())
+        for name in signals:
+            ratio = paths[name](f) / load_secondary_path(secondary_path_file(name, True))(f)
+            worst_db = max(worst_db, float(np.max(np.abs(20 * np.log10(np.abs(ratio))))))
+            worst_deg = max(worst_deg, float(np.max(np.abs(np.degrees(np.angle(ratio))))))
+    print(f"\nacross speed and load: within {worst_db:.3f} dB, {worst_deg:.2f} deg")
+    assert worst_db < 0.1 and worst_deg < 0.5
