@@ -30,6 +30,9 @@ _port = int_in(0, 65535, "a port number")
 _block_size = int_in(1, 1000, "a number of samples")
 # Mirrors transport.TRANSPORTS (kept literal so --help needs no numba import).
 TRANSPORT_CHOICES = ("blocks", "samples")
+# analysis.SIGNALS' labels (literal, as above; tests/test_cli.py checks they agree).
+SIGNAL_CHOICES = ("theta_g_ddot", "theta_p_ddot", "y_g_ddot", "y_p_ddot", "x_g_ddot",
+                  "x_p_ddot")
 
 
 def _transport_arguments(p: argparse.ArgumentParser) -> None:
@@ -120,6 +123,12 @@ def _parser() -> argparse.ArgumentParser:
     ana.add_argument("--end", type=float, metavar="S", help="window end [s]")
     ana.add_argument("--config", metavar="FILE",
                      help="the run's parameter file (for teeth_gear; default the paper's)")
+    ana.add_argument("--baseline", metavar="BAG",
+                     help="the uncontrolled twin (the same profiles): attenuation per order "
+                          "against speed")
+    ana.add_argument("--signal", choices=SIGNAL_CHOICES,
+                     default="y_g_ddot",
+                     help="the signal of the order-tracking table and figures")
 
     rep = sub.add_parser("reproduce", help="the paper's study: identify, baseline, A, B, C",
                          description="Identify the secondary paths, run baseline and "
@@ -507,7 +516,7 @@ def _robustness(args: argparse.Namespace) -> int:
 def _analyze(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from gear_whine_ros import analysis
+    from gear_whine_ros import analysis, order_tracking
 
     params, _ = _load(args.config, {})
     data = analysis.load(args.bag, params.teeth_gear)
@@ -518,7 +527,39 @@ def _analyze(args: argparse.Namespace) -> int:
         for path in analysis.figures({Path(args.bag).name: data},
                                      {Path(args.bag).name: result.window}, Path(args.out)):
             print(f"figure {path}")
+    if args.baseline or order_tracking.is_non_stationary(data):
+        _track_orders(args, params, data)
     return 0
+
+
+def _track_orders(args: argparse.Namespace, params, data) -> None:
+    """analyze's order tracking: a run-up (or a controlled run against its twin)."""
+    from pathlib import Path
+
+    from gear_whine_ros import analysis, order_tracking
+    from gear_whine_ros.physics.geometry import gear_geometry
+    from gear_whine_ros.physics.linear_model import natural_frequencies
+    from gear_whine_ros.physics.mesh_stiffness import mesh_stiffness
+
+    lo, hi = order_tracking.speed_range(data)
+    print(f"\norder tracking: mesh {lo:.1f}-{hi:.1f} Hz "
+          f"({lo * 60 / params.teeth_gear:.0f}-{hi * 60 / params.teeth_gear:.0f} rpm)")
+    tracks = {Path(args.bag).name: order_tracking.order_track(data)}
+    runs = {Path(args.bag).name: data}
+    attenuation = None
+    if args.baseline:
+        base = analysis.load(args.baseline, params.teeth_gear)
+        tracks[Path(args.baseline).name] = order_tracking.order_track(base)
+        runs[Path(args.baseline).name] = base
+        attenuation = order_tracking.attenuation_vs_speed(
+            tracks[Path(args.bag).name], tracks[Path(args.baseline).name], args.signal)
+        print(order_tracking.table(attenuation))
+    if args.out:
+        stiffness = mesh_stiffness(params, gear_geometry(params)).mean
+        modes = natural_frequencies(params, stiffness)[0][1:]  # the first is the rotation
+        for path in order_tracking.figures(tracks, runs, Path(args.out), args.signal, modes,
+                                           attenuation):
+            print(f"figure {path}")
 
 
 def _identify(args: argparse.Namespace) -> int:

@@ -258,3 +258,10 @@ def test_control_start_must_lie_within_the_run(tmp_path: Path) -> None:
 
 def test_transport_choices_are_the_transports() -> None:
     assert TRANSPORT_CHOICES == TRANSPORTS  # kept literal in cli.py: --help loads no numba
+
+
+def test_the_signal_choices_are_the_analysis_signals() -> None:
+    from gear_whine_ros import analysis
+    from gear_whine_ros.cli import SIGNAL_CHOICES
+
+    assert tuple(label for label, *_ in analysis.SIGNALS) == SIGNAL_CHOICES
