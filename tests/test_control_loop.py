@@ -21,6 +21,7 @@ from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file
 from gear_whine_ros.simulate import Control, simulate
 from gear_whine_ros.transport import Transport, weights_due
+from gear_whine_ros.whatif import residual_envelope, settled
 
 START = 0.5  # controller on [s]
 END = START + 1.5  # "within 1.5 s of enabling"
@@ -140,3 +141,27 @@ def test_a_wrong_secondary_path_phase_converges_within_90_deg_and_is_caught_beyo
         assert result.controller.diverged
         assert result.torque_ripple[-1] == 0.0  # faded out: the rig back at its baseline
         assert np.all(np.abs(att) < 1.0)
+
+
+@pytest.mark.parametrize("controller", ["A", "B", "C"])
+def test_a_load_step_is_held_and_the_fxlms_reconverges(controller: str) -> None:
+    """Load 10 -> 30 N m at 2 s at constant speed (block transport): every order of the
+    controller's own error is back below -20 dB against the uncontrolled twin within
+    0.5 s, and the speed (a mesh period's mean) stays within 1 % of the set point."""
+    signal = CONTROLLERS[controller]
+    column = ERROR_COLUMNS[signal]
+    params = RigParameters(load_torque=10.0, load_profile="steps:2.0=30")
+    control = Control(FxlmsConfig(error_signal=signal),
+                      load_secondary_path(secondary_path_file(signal, True)), start_time=0.5)
+    run = simulate(params, 3.0, progress=False, control=control)
+    twin = simulate(params, 3.0, progress=False)
+    on = run.time >= 0.5
+    times, residual = residual_envelope(run.time[on], run.rows[on, kn.O_POS + 1], 70,
+                                        twin.rows[on, column], run.rows[on, column], (1, 2, 3))
+    after = times >= 2.0
+    again = [settled(times[after], residual[after, i], 2.0) for i in range(3)]
+    mesh = np.convolve(run.rows[:, kn.O_VEL + 1], np.ones(50) / 50, "valid") * 70 / (2 * np.pi)
+    dip = float(np.max(np.abs(mesh[run.time[49:] > 1.0] / 200.0 - 1.0)))
+    print(f"\n{controller}: below -20 dB again after {again} s; speed within {100 * dip:.2f} %")
+    assert all(t is not None and t <= 0.5 for t in again)
+    assert dip < 0.01
