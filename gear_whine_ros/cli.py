@@ -147,6 +147,29 @@ def _parser() -> argparse.ArgumentParser:
     rob.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                      help="processes running the cases (default: 2, or 1 on one CPU)")
 
+    swp = sub.add_parser("sweep", help="an operating map: a grid of mesh frequencies x "
+                         "loads x controllers on a Dask cluster",
+                         description="Run every cell of the grid (an offline run analysed "
+                                     "from its bag, against the point's uncontrolled run), "
+                                     "on a local Dask cluster or an existing one; write "
+                                     "DIR/results.csv and DIR/heatmaps. Finished cells are "
+                                     "skipped: run it again to resume.")
+    swp.add_argument("--mesh-frequencies", type=positive_float, nargs="+", required=True,
+                     metavar="F", help="mesh frequencies [Hz]")
+    swp.add_argument("--loads", type=float, nargs="+", required=True, metavar="L",
+                     help="load torques [N m]")
+    swp.add_argument("--controllers", choices=("A", "B", "C"), nargs="+", required=True,
+                     metavar="C", help="controllers A, B, C")
+    where = swp.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int_in(1, 256, "a number of workers"),
+                       metavar="N", help="a local cluster of N worker processes (default 2)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="an existing Dask scheduler, e.g. tcp://127.0.0.1:8786")
+    where.add_argument("--serial", action="store_true",
+                       help="in this process, without Dask (the reference)")
+    swp.add_argument("--out", metavar="DIR", required=True,
+                     help="the sweep's directory (created; an existing one is resumed)")
+
     rig = sub.add_parser("rig", help="the ROS 2 node graph as processes, recorded, analysed",
                          description="Start plant_node, pid_node, fxlms_node (with a "
                                      "controller) and recorder_node as separate processes "
@@ -261,7 +284,7 @@ def _params(args: argparse.Namespace) -> int:
 def _dispatch(args: argparse.Namespace) -> int:
     commands = {"simulate": _simulate, "params": _params, "stiffness": _stiffness,
                 "identify": _identify, "analyze": _analyze, "reproduce": _reproduce,
-                "robustness": _robustness,
+                "robustness": _robustness, "sweep": _sweep,
                 "rig": _rig, "whatif": _whatif}
     commands.update(cli_bags.COMMANDS)
     return commands[args.command](args)  # argparse only lets known commands through
@@ -510,6 +533,22 @@ def _robustness(args: argparse.Namespace) -> int:
     path = write(study, Path(args.out))
     print(path.read_text())
     print(f"report {path}; wall time {study.wall_time:.1f} s")
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from gear_whine_ros.sweep import format_table, grid, run_sweep
+
+    cells = grid(args.mesh_frequencies, args.loads, args.controllers)
+    result = run_sweep(cells, Path(args.out), workers=args.workers or 2,
+                       scheduler=args.scheduler,
+                       serial=args.serial, log=lambda line: print(line, flush=True))
+    print(format_table(result))
+    print(f"results {Path(args.out) / 'results.csv'}; heatmaps {Path(args.out) / 'heatmaps'}")
+    print(f"ran {result.ran} of {len(cells)} cells ({result.workers}) in "
+          f"{result.wall_time:.1f} s")
     return 0
 
 

@@ -39,7 +39,8 @@ ROSDEP_KEYS = {
 }
 # No rosdep key exists (rosdistro, checked 2026-08): pinned in requirements.txt, by
 # their PyPI names.
-PIP_ONLY = {"foxglove": "foxglove-sdk", "lz4": "lz4", "zstandard": "zstandard"}
+PIP_ONLY = {"foxglove": "foxglove-sdk", "lz4": "lz4", "zstandard": "zstandard",
+            "distributed": "distributed"}
 
 
 def imported_modules() -> set[str]:
