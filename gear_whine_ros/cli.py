@@ -126,6 +126,9 @@ def _parser() -> argparse.ArgumentParser:
     ana.add_argument("--baseline", metavar="BAG",
                      help="the uncontrolled twin (the same profiles): attenuation per order "
                           "against speed")
+    ana.add_argument("--step-size", type=positive_float, default=20.0, metavar="K",
+                     help="the FxLMS's step size [1/s] of the controlled run (default 20): "
+                          "the tracking bound's time constant 2 / K")
     ana.add_argument("--signal", choices=SIGNAL_CHOICES,
                      default="y_g_ddot",
                      help="the signal of the order-tracking table and figures")
@@ -591,7 +594,8 @@ def _track_orders(args: argparse.Namespace, params, data) -> None:
         tracks[Path(args.baseline).name] = order_tracking.order_track(base)
         runs[Path(args.baseline).name] = base
         attenuation = order_tracking.attenuation_vs_speed(
-            tracks[Path(args.bag).name], tracks[Path(args.baseline).name], args.signal)
+            tracks[Path(args.bag).name], tracks[Path(args.baseline).name], args.signal,
+            time_constant=2.0 / args.step_size)  # the FxLMS's (control/fxlms.py)
         print(order_tracking.table(attenuation))
     if args.out:
         stiffness = mesh_stiffness(params, gear_geometry(params)).mean

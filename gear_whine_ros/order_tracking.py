@@ -11,7 +11,9 @@ placed at its mean time and mean mesh frequency. That gives:
   line meets a mode's;
 * for a controlled run and its uncontrolled twin (the same profiles), the attenuation
   of each order against speed, per band of mesh frequency and over the whole sweep
-  (power-averaged: the ratio of the mean squared amplitudes).
+  (power-averaged: the ratio of the mean squared amplitudes), beside the bound a
+  canceller of the FxLMS's time constant can reach while the disturbance moves
+  (tracking_bound): where the two meet, convergence against the sweep rate limits it.
 """
 
 from __future__ import annotations
@@ -97,13 +99,31 @@ class SpeedAttenuation:
     sweep: np.ndarray  # (orders,) [dB] over every block after `skip`
     skip: float  # [s]
     blocks: int
+    tracking: np.ndarray | None = None  # (bands, orders) [dB] tracking_bound's, if given
+    time_constant: float | None = None  # [s] of the adaptation it assumes
+
+
+def tracking_bound(baseline: OrderTrack, label: str, time_constant: float,
+                   times: np.ndarray) -> np.ndarray:
+    """The attenuation [dB] an adaptive canceller of `time_constant` [s] can reach while
+    the disturbance moves, at each block: a first-order tracking loop lags a phasor D(t)
+    by tau dD/dt, so its residual is tau |dD/dt| / |D|, and the attenuation
+    -20 log10(tau |dD/dt| / |D|) (from the uncontrolled twin's phasors; capped at 60 dB
+    where D barely moves). For the FxLMS tau = 2 / kappa (control/fxlms.py)."""
+    d = baseline.phasors[label]
+    rate = np.abs(np.gradient(d, baseline.time, axis=0)) / np.maximum(np.abs(d), 1e-300)
+    bound = -20 * np.log10(np.maximum(time_constant * rate, 1e-3))
+    keep = np.searchsorted(baseline.time, times)
+    return bound[np.clip(keep, 0, len(bound) - 1)]
 
 
 def attenuation_vs_speed(controlled: OrderTrack, baseline: OrderTrack, label: str,
-                         skip: float = 1.0, band: float = BAND_HZ) -> SpeedAttenuation:
+                         skip: float = 1.0, band: float = BAND_HZ,
+                         time_constant: float | None = None) -> SpeedAttenuation:
     """Per band of mesh frequency and over the sweep after `skip` s: 10 log10 of the
     baseline's mean |D_h|^2 over the controlled run's mean |E_h|^2. The blocks are
-    paired by index (the twin runs follow the same profiles, block for block)."""
+    paired by index (the twin runs follow the same profiles, block for block). With a
+    time constant, each band's tracking_bound too (the median over its blocks)."""
     n = min(len(controlled.time), len(baseline.time))
     if n == 0:
         raise InputFileError("no whole blocks to compare")
@@ -117,26 +137,35 @@ def attenuation_vs_speed(controlled: OrderTrack, baseline: OrderTrack, label: st
     d = np.abs(baseline.phasors[label][:n][keep]) ** 2
     f = baseline.mesh_frequency[:n][keep]
     edges = np.arange(math.floor(f.min() / band) * band, f.max() + band, band)
-    rows, lows = [], []
+    bound = (None if time_constant is None else
+             tracking_bound(baseline, label, time_constant, baseline.time[:n][keep]))
+    rows, lows, bounds = [], [], []
     for lo in edges[:-1]:
         m = (f >= lo) & (f < lo + band)
         if np.any(m):
             rows.append(10 * np.log10(d[m].mean(axis=0) / e[m].mean(axis=0)))
             lows.append(lo)
+            if bound is not None:
+                bounds.append(np.median(bound[m], axis=0))
     return SpeedAttenuation(label, np.array(lows), np.array(rows),
                             10 * np.log10(d.mean(axis=0) / e.mean(axis=0)), skip,
-                            int(np.count_nonzero(keep)))
+                            int(np.count_nonzero(keep)),
+                            np.array(bounds) if bound is not None else None, time_constant)
 
 
 def table(att: SpeedAttenuation) -> str:
     """The attenuation table, the bands short of SHORT_OF_DB marked."""
     lines = [f"attenuation of {att.label} against the uncontrolled twin, by mesh frequency "
              f"(power-averaged, blocks of {BLOCK_PERIODS} mesh periods after {att.skip:g} s):",
-             "mesh band [Hz]   order 1   order 2   order 3"]
-    for lo, row in zip(att.bands, att.by_band, strict=True):
+             "mesh band [Hz]   order 1   order 2   order 3"
+             + (f"   tracking bound at tau {att.time_constant:g} s, orders 1 / 2 / 3"
+                if att.tracking is not None else "")]
+    for i, (lo, row) in enumerate(zip(att.bands, att.by_band, strict=True)):
         short = [str(h) for h, a in zip(ORDERS, row, strict=True) if a < SHORT_OF_DB]
+        bound = ("   " + " / ".join(f"{b:5.1f}" for b in att.tracking[i])
+                 if att.tracking is not None else "")
         lines.append(f"{lo:5.0f}-{lo + BAND_HZ:<5.0f}     "
-                     + "  ".join(f"{a:8.1f}" for a in row)
+                     + "  ".join(f"{a:8.1f}" for a in row) + bound
                      + (f"   < {SHORT_OF_DB:g} dB at order {', '.join(short)}" if short else ""))
     lines.append("whole sweep      " + "  ".join(f"{a:8.1f}" for a in att.sweep)
                  + f"   ({att.blocks} blocks)")

@@ -182,7 +182,7 @@ def run_sweep(cells: list[Cell], out: Path, workers: int = 2, scheduler: str | N
     start = time.perf_counter()
     records = {}
     if serial or not todo:
-        how = "serial"
+        how = "serial" if todo else "all done before"
         for i, cell in enumerate(todo, 1):
             records[cell.name] = run_cell(cell, str(out))
             log(f"  [{i}/{len(todo)}] {cell.name}")
