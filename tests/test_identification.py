@@ -65,8 +65,9 @@ def test_h1_agrees_with_a_sine_dwell_at_the_mesh_orders(identified: dict, contro
         phase_deg = np.degrees(np.angle(h1 / dwell))
         print(f"{controller} ({signal}, {transport.transport}) order {order}: |S| "
               f"{abs(h1):.4g}; H1 vs dwell {magnitude_db:+.3f} dB {phase_deg:+.2f} deg")
-        assert abs(magnitude_db) < 1.0
-        assert abs(phase_deg) < 10.0
+        # The README quotes 0.011 dB / 0.11 deg (samples) and 0.013 dB / 0.10 deg (blocks).
+        assert abs(magnitude_db) < 0.015
+        assert abs(phase_deg) < 0.12
         i = int(np.argmin(abs(path.frequency - 200.0 * order)))
         assert path.coherence[i] > 0.99
 

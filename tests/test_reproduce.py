@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -32,7 +33,12 @@ def test_report_table_and_the_paper_findings(study) -> None:
     s, _ = study
     text = report(s)
     assert "| drive-shaft LOA y_g'' |" in text
-    assert text.count("**Agrees") + text.count("**Disagrees") == 11
+    # Finding by finding (the paper's findings 1-11, in the report's order), the verdict.
+    verdicts = [line.split("**")[1] for line in text.splitlines()
+                if re.match(r"\d+\. \*", line)]
+    assert verdicts == ["Agrees.", "Agrees in part.", "Disagrees.", "Disagrees.", "Agrees.",
+                        "Agrees in part.", "Agrees in part.", "Agrees.", "Agrees.", "Agrees.",
+                        "Agrees."]
     # The headline results, with margin: B removes y_g'' at orders 1-3, C helps y_g'' and
     # A does not, nothing moves the PLOA vibration or the friction loss much.
     assert min(s.attenuation("B", "y_g_ddot")) > 30

@@ -81,6 +81,8 @@ def test_free_response_frequencies_match_linear_eigenvalues() -> None:
         measured.append((len(crossing) - 1) / (crossing[-1] - crossing[0]))
     print("modes [Hz] linear:", np.round(expected[1:], 2), "simulated:", np.round(measured, 2))
     np.testing.assert_allclose(measured, expected[1:], rtol=0.005)
+    # The README's list, to the hertz.
+    np.testing.assert_allclose(expected[1:], [589, 1017, 1027, 1198, 1497, 1537, 4908], atol=0.5)
 
 
 def test_quasi_static_deflection_and_force() -> None:

@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics import plant as plant_module
 from gear_whine_ros.physics.friction import (
     SR_MAX,
@@ -227,12 +228,36 @@ def test_kernel_friction_forces_and_moments(mesh_columns) -> None:
                                f_fg[single] * rho_g, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(mesh_columns["friction_moment_pinion"][single],
                                -f_fg[single] * (GEOMETRY.ae - rho_g), rtol=1e-9, atol=1e-12)
-    # Two pairs in double contact: moments of the two pairs about the gear axis (eq. 16);
-    # the older pair's arm is one base pitch longer, so M_fg != F_fg rho_g there.
-    double = ~single
-    assert np.max(np.abs(mesh_columns["friction_moment_gear"][double]
-                         - f_fg[double] * (GEOMETRY.ab + xi[double] * GEOMETRY.base_pitch))
-                  ) > 1e-3
+
+
+def test_double_contact_friction_sums_the_two_pairs_about_each_axis() -> None:
+    """In double contact (eq. 16) each pair carries its share of F_N (eq. 10) with its own
+    arms: the newer pair at rho_g = AB + xi p_b, the older one a base pitch further. The
+    kernel's F_fg, M_fg and M_fp are the sums of contact_friction over the two pairs,
+    recomputed here from the state's speeds, to 1e-9."""
+    plant = plant_module.Plant(PARAMS)
+    diag = np.zeros(kn.N_STATE)
+    checked = 0
+    for _ in range(200):
+        plant.step_row(plant.static_drive_torque)
+        if plant._zone() != 0:  # single contact
+            continue
+        y = plant.state
+        kn.diagnostics(y, plant.p, plant.kx, plant.kc, plant.kz, diag)
+        rho_new = GEOMETRY.ab + diag[kn.D_XI] * GEOMETRY.base_pitch
+        force, moment_g, moment_p = 0.0, 0.0, 0.0
+        for share, rho_g in ((diag[kn.D_FN2], rho_new),
+                             (diag[kn.D_FN1], rho_new + GEOMETRY.base_pitch)):
+            rho_p = GEOMETRY.ae - rho_g
+            f, _, _ = contact_friction(share, rho_g, rho_p, y[9], y[10], y[12], y[14],
+                                       PARAMS.face_width, plant.p[kn.E_STAR],
+                                       plant.p[kn.LOG10_NU], plant.p[kn.MU_BASE])
+            force, moment_g, moment_p = force + f, moment_g + f * rho_g, moment_p - f * rho_p
+        assert diag[kn.D_FN1] > 0 and diag[kn.D_FN2] > 0
+        np.testing.assert_allclose([diag[kn.D_FFG], diag[kn.D_MFG], diag[kn.D_MFP]],
+                                   [force, moment_g, moment_p], rtol=1e-9, atol=1e-12)
+        checked += 1
+    assert checked >= 50
 
 
 def test_kernel_power_loss_matches_the_mean_over_the_run(mesh_columns) -> None:
