@@ -71,7 +71,8 @@ def test_controller_b_removes_drive_shaft_loa_vibration(baseline: np.ndarray,
     att = attenuation_db(baseline, rows, ERROR_COLUMNS["gear_bearing_loa"])
     print(f"B ({transport.transport}): y_g attenuation at orders 1-3, 1.5 s after enabling: "
           f"{np.round(att, 1)} dB")
-    assert np.all(att >= 20.0)
+    # Measured: 34.6 / 58.2 / 64.9 dB in blocks, 63 / 88 / 87 dB in samples.
+    assert np.all(att >= 30.0)
 
 
 @pytest.mark.parametrize("controller", ["A", "C"])
@@ -81,7 +82,7 @@ def test_controllers_a_and_c_reduce_their_own_error(baseline: np.ndarray, contro
     att = attenuation_db(baseline, run(controller, transport), column)
     print(f"{controller} ({transport.transport}): own error attenuation at orders 1-3: "
           f"{np.round(att, 1)} dB")
-    assert np.all(att >= 20.0)
+    assert np.all(att >= 55.0)  # measured: 61-85 dB in blocks, 98-123 dB in samples
 
 
 def test_controlled_bag_holds_the_weights(tmp_path: Path, transport: Transport) -> None:
@@ -116,7 +117,7 @@ def test_controller_a_with_the_gear_velocity_error(baseline: np.ndarray,
     assert not result.controller.diverged
     att = attenuation_db(baseline, result.rows, ERROR_COLUMNS[signal])
     print(f"A (velocity): own error attenuation at orders 1-3: {np.round(att, 1)} dB")
-    assert np.all(att >= 20.0)
+    assert np.all(att >= 50.0)  # measured: 56-76 dB in blocks, 114-121 dB in samples
     assert np.abs(result.torque_ripple).max() < 5.0  # no limit cycle at the output limit
 
 
@@ -136,7 +137,8 @@ def test_a_wrong_secondary_path_phase_converges_within_90_deg_and_is_caught_beyo
     print(f"B ({transport.transport}) with the path's phase off by {phase:g} deg: "
           f"{np.round(att, 1)} dB, diverged {result.controller.diverged}")
     if phase < 90.0:
-        assert not result.controller.diverged and np.all(att >= 20.0)
+        # Measured 41-59 dB in blocks, 56-65 dB in samples (the README's figures).
+        assert not result.controller.diverged and np.all(att >= 35.0)
     else:
         assert result.controller.diverged
         assert result.torque_ripple[-1] == 0.0  # faded out: the rig back at its baseline
