@@ -8,6 +8,7 @@ end zero torque and SWITCH ON DISABLED."""
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 import uuid
@@ -115,11 +116,16 @@ def test_frames_are_limited_fade_on_stale_input_and_disable_and_end_at_zero(
         marks["disabled"] = time.time()
         node.set_parameters([Parameter("drive.enabled", value=False)])
         run(0.2, feeding=True)
-        # The limits are fixed while running, and a drive fault latches.
+        # The limits are fixed while running, and a drive fault latches: the drive's own
+        # heartbeat frame reports an axis error.
         assert not node.set_parameters([Parameter("drive.limit", value=1.0)])[0].successful
-        node.sink.sink.fault = "ODrive node 1: axis error 0x40, axis state 1"
+        beating.modify_data(OdriveFrames(1, load_dbc()).frame(
+            "Heartbeat", Axis_Error=0x40, Axis_State=AXIS_CLOSED_LOOP, Procedure_Result=0,
+            Trajectory_Done_Flag=0))
+        run(0.2, feeding=True)
+        assert node.sink.sink.fault == "ODrive node 1: axis error 0x40, axis state 8"
         refused = node.set_parameters([Parameter("drive.enabled", value=True)])[0]
-        assert not refused.successful and "axis error" in refused.reason
+        assert not refused.successful and "axis error 0x40" in refused.reason
     finally:
         ex.shutdown()
         node.destroy_node()
@@ -133,11 +139,25 @@ def test_frames_are_limited_fade_on_stale_input_and_disable_and_end_at_zero(
     def window(a: float, b: float) -> np.ndarray:
         return torque[(torque[:, 0] > a) & (torque[:, 0] < b), 1]
 
+    def zero_for(a: float, b: float) -> None:
+        """Frames at the send rate over [a, b], every one zero (none missing: a sink
+        that stopped sending fails this)."""
+        frames_in = window(a, b)
+        assert len(frames_in) >= 0.8 * (b - a) * RATE, (len(frames_in), b - a)
+        assert np.all(frames_in == 0.0)
+
     assert np.max(np.abs(window(marks["stale"] - 0.1, marks["stale"]))) > 1e-3  # it acted
-    assert np.all(window(marks["stale"] + stop, marks["fed"]) == 0.0)  # stale: zero
+    zero_for(marks["stale"] + stop, marks["fed"])  # stale: zero
     assert np.max(np.abs(window(marks["fed"] + 0.1, marks["disabled"]))) > 1e-3
-    assert np.all(window(marks["disabled"] + FADE + 3 / RATE, math.inf) == 0.0)
-    assert np.max(np.abs(np.diff(torque[:, 1]))) <= 0.5 * 2  # never beyond the limit's span
+    zero_for(marks["disabled"] + FADE + 3 / RATE, marks["disabled"] + 0.2)
+    # The fade after the inputs stop: from the watchdog on, the torque's envelope falls,
+    # each FADE / 4 quarter no larger than the one before, the first still carrying
+    # torque (a cut-off or a jump fails).
+    quarters = [np.max(np.abs(window(marks["stale"] + WATCHDOG + i * FADE / 4,
+                                     marks["stale"] + WATCHDOG + (i + 1) * FADE / 4)),
+                       initial=0.0) for i in range(4)]
+    assert quarters[0] > 1e-4 and all(b <= a + 1e-9 for a, b in itertools.pairwise(quarters)
+                                      ), quarters
     assert frames[-2][1:] == ("Set_Input_Torque", 0.0)  # the shutdown: zero, then IDLE
     assert frames[-1][1:] == ("Set_Axis_State", AXIS_IDLE)
 

@@ -200,11 +200,15 @@ def test_lockstep_graph_equals_the_offline_runner_along_speed_and_load_profiles(
 
 
 def test_lockstep_is_deterministic(lockstep_b, transport: Transport, tmp_path: Path) -> None:
-    again = run_rig("B", 0.2, tmp_path / "again", domain_id=DOMAIN_REPEAT, echo=False,
+    """A second run, 0.2 s past the FxLMS's start at 0.5 s, equals the first sample for
+    sample: the controller's adaptation included."""
+    again = run_rig("B", 0.7, tmp_path / "again", domain_id=DOMAIN_REPEAT, echo=False,
                     transport=transport.transport, compose=not transport.blocks)
     first, second = read_rig_bag(lockstep_b.bag), read_rig_bag(again.bag)
     n = again.summary["ticks"]
-    assert n == 2000
+    assert n == 7000
+    ripple = second[TORQUE_RIPPLE.name]["wrench.torque.z"]
+    assert np.all(ripple[:4990] == 0.0) and np.max(np.abs(ripple[5100:])) > 1e-3
     worst = 0.0
     for topic in (spec.name for spec in TICK_TOPICS):
         for name, values in second[topic].items():
