@@ -219,3 +219,31 @@ def test_a_speed_profile_must_stay_within_the_table() -> None:
     with pytest.raises(InputFileError, match=r"need 1200 Hz \(the speed profile reaches "
                                              r"mesh 100-400 Hz\)"):
         FxlmsController(FxlmsConfig(), table(), DT, TEETH, 100.0, (100.0, 400.0))
+
+
+def test_leakage_leaves_its_closed_form_residual() -> None:
+    """One order, exact path model: the averaged weight obeys dW/dt = -lambda W -
+    (kappa / 2) E / S, so the residual settles at E / D = lambda / (lambda + kappa / 2):
+    with kappa 40 1/s and lambda 2 1/s, 1 / 11 (20.8 dB), not zero."""
+    kappa, leak = 40.0, 2.0
+    ctrl = FxlmsController(FxlmsConfig(harmonics=(1,), step_size=kappa, leakage=leak),
+                           table(), DT, TEETH, MESH_HZ)
+    ctrl.enabled = True
+    e = run(ctrl, 1.0, lambda theta: np.cos(TEETH * theta))
+    residual = tone(e, 1)
+    print(f"\nresidual with leakage: {residual:.4f} (closed form {leak / (leak + kappa / 2):.4f})")
+    assert residual == pytest.approx(leak / (leak + kappa / 2), rel=0.03)
+    assert not ctrl.diverged
+
+
+def test_a_weight_that_is_not_finite_freezes_zeroes_and_fades() -> None:
+    """The third trigger (beside growth and saturation): a non-finite weight, e.g. from a
+    corrupted state, gives no NaN at the output; the weights are zeroed and frozen."""
+    ctrl = FxlmsController(FxlmsConfig(), table(), DT, TEETH, MESH_HZ)
+    ctrl.enabled = True
+    run(ctrl, 0.05, lambda theta: np.cos(TEETH * theta))
+    ctrl.weights[2] = np.inf
+    y = ctrl.update(0.1, SPEED, 0.5)
+    assert ctrl.diverged and y == 0.0
+    np.testing.assert_array_equal(ctrl.weights, 0.0)
+    assert ctrl.update(0.2, SPEED, 0.5) == 0.0
