@@ -111,3 +111,24 @@ def test_a_recording_cut_short_is_analysed_up_to_the_last_common_tick(bag: Path,
     assert len(data.time) == shortest
     full = analysis.load(bag)
     np.testing.assert_array_equal(data.signals["y_g_ddot"], full.signals["y_g_ddot"][:shortest])
+
+
+def test_a_recording_with_a_tick_gap_is_refused_naming_it(tmp_path: Path) -> None:
+    """Ticks 1001-1100 missing (a chunk a repair left out): order tracking over the gap
+    would join unrelated samples, so analyze refuses the bag and says where."""
+    from gear_whine_ros.bag.rig_bag import RigBagWriter
+    from gear_whine_ros.bag.tick_assembly import Ticks, record_stamps, ticks_batch
+
+    run = simulate(RigParameters(), 0.2, progress=False)
+    applied = np.column_stack([run.steady_torque, run.torque_ripple, run.drive_torque])
+    stamps = record_stamps(run.time)
+    writer = RigBagWriter(tmp_path / "gap")
+    for part in (slice(0, 1000), slice(1100, 2000)):
+        writer.write(ticks_batch(Ticks(stamps[part], run.rows[part], applied[part],
+                                       np.zeros(0, dtype=np.int64), np.zeros((0, 0))),
+                                 with_weights=False))
+    writer.close()
+    with pytest.raises(InputFileError, match=r"the ticks have a gap of 0\.0101 s at "
+                                             r"0\.1000 s"):
+        analysis.load(tmp_path / "gap")
+
