@@ -4,7 +4,7 @@ Order amplitudes are by order tracking with the encoder: each signal is demodula
 the encoder's mesh phase, h z_g theta_g, over a whole number of mesh periods, which is
 what the FxLMS itself cancels. Residuals below about -30 dB depend on the method
 (fixed-frequency FFT bins, or resampling to uniform angle, give other numbers there;
-model-sources): this one is stated in every table.
+docs/model.md, Numerics): this one is stated in every table.
 
 The steady window is chosen automatically unless given: the last 0.5 s of the bag
 (or its second half if shorter), starting no earlier than 1 s after the controller

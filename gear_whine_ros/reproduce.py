@@ -340,7 +340,7 @@ AGREES, PARTLY, DISAGREES = "**Agrees.**", "**Agrees in part.**", "**Disagrees.*
 
 
 def findings(s: Study) -> list[str]:
-    """The paper's findings (model-sources), each with the measured verdict and why."""
+    """The paper's findings (docs/model.md), each with the measured verdict and why."""
     a_own = s.attenuation("A", "theta_g_ddot")
     a_loa = np.concatenate([s.attenuation("A", "y_g_ddot"), s.attenuation("A", "y_p_ddot")])
     b_loa = np.concatenate([s.attenuation("B", "y_g_ddot"), s.attenuation("B", "y_p_ddot")])

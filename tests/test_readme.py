@@ -59,3 +59,23 @@ def test_readme_names_the_two_commands_and_ci_runs_the_test_one() -> None:
     assert "bash scripts/test.sh" in README
     ci = (Path(__file__).resolve().parents[1] / ".ci" / "run").read_text()
     assert "bash scripts/test.sh" in ci
+
+
+def test_the_project_cites_its_own_docs_not_outside_files() -> None:
+    """Everything the code, tests and docs cite is in the repository: docs/model.md, not
+    a file outside it."""
+    repo = Path(__file__).resolve().parents[1]
+    assert (repo / "docs" / "model.md").is_file()
+    outside = []
+    for folder in ("gear_whine_ros", "tests", "docs", "config", "scripts", "bench", "launch"):
+        for path in (repo / folder).rglob("*"):
+            if (path.suffix in {".py", ".md", ".yaml", ".sh", ".txt"} and path.is_file()
+                    and path != Path(__file__).resolve()):  # this test names them
+                text = path.read_text(errors="replace")
+                if "../shared" in text or "model-sources" in text:
+                    outside.append(str(path.relative_to(repo)))
+    for name in ("README.md", "requirements.txt", "requirements-jazzy.txt"):
+        text = (repo / name).read_text()
+        if "../shared" in text or "model-sources" in text:
+            outside.append(name)
+    assert outside == [], outside

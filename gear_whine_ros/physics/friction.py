@@ -2,7 +2,7 @@
 
 Coefficient of friction: the EHL regression of Xu, Kahraman, Anderson & Maddock,
 "A Physics-Based Approach to Predict the Friction Coefficient of EHL Contacts",
-J. Mech. Des. 129 (2007), as quoted in ``../shared/docs/model-sources.md``:
+J. Mech. Des. 129 (2007), as docs/model.md writes it:
 
     mu = e^f Ph^b2 |SR|^b3 Ve^b6 nu0^b7 R^b8,
     f  = b1 + b4 |SR| Ph log10(nu0) + b5 e^(-|SR| Ph log10(nu0)) + b9 e^S
@@ -30,7 +30,7 @@ import math
 
 from gear_whine_ros.jit import kernel_inline, kernel_jit
 
-# Xu et al. (2007) regression coefficients b1..b9 (model-sources table).
+# Xu et al. (2007) regression coefficients b1..b9 (docs/model.md, Sliding friction).
 B1 = -8.916465
 B2 = 1.03303
 B3 = 1.036077

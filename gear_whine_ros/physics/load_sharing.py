@@ -2,7 +2,7 @@
 
 The approximate minimum-elastic-potential model of Pedrero et al. for transverse
 contact ratios 1 < eps < 2, with xi the contact-point parameter of one pair measured
-from the start of contact (model-sources, "Load sharing (Pedrero)"):
+from the start of contact (docs/model.md, Load sharing):
 
 * first double contact, xi in [0, eps - 1]:  R = 1/3 [1 + xi / (eps - 1)]   (1/3 -> 2/3)
 * single contact,       xi in [eps - 1, 1]:  R = 1

@@ -2,7 +2,7 @@
 
 The paper (Section 2) gives the gear pair (70/48 teeth, module 2 mm, 20 deg) and the
 operating point (mesh frequency 200 Hz, M_L = 20 N m, step 1e-6 s). Everything else
-is taken from the literature listed in ``../shared/docs/model-sources.md`` or is an
+is taken from the literature listed in ``docs/model.md`` or is an
 assumption stated beside the value. Names are flat so that they map one-to-one onto
 ROS parameters of the plant node (``config/rig.yaml``).
 """
@@ -68,31 +68,31 @@ class RigParameters:
                                         "assumed: standard full-depth tooth (ISO 53)",
                                         low=0.8, high=1.6)
     face_width: float = _spec(0.020, "m", "face width b (both gears)",
-                              "assumed (paper gives none), model-sources", **POSITIVE, high=0.5)
+                              "assumed (paper gives none), docs/model.md", **POSITIVE, high=0.5)
     bore_diameter_gear: float = _spec(0.020, "m", "bore diameter of the gear (fillet foundation)",
-                                      "assumed (paper gives none), model-sources", **POSITIVE)
+                                      "assumed (paper gives none), docs/model.md", **POSITIVE)
     bore_diameter_pinion: float = _spec(0.020, "m", "bore diameter of the pinion",
-                                        "assumed (paper gives none), model-sources", **POSITIVE)
-    youngs_modulus: float = _spec(206e9, "Pa", "Young's modulus (steel)", "model-sources",
+                                        "assumed (paper gives none), docs/model.md", **POSITIVE)
+    youngs_modulus: float = _spec(206e9, "Pa", "Young's modulus (steel)", "docs/model.md",
                                   low=1e9, high=1e12)
-    poisson_ratio: float = _spec(0.3, "-", "Poisson's ratio (steel)", "model-sources",
+    poisson_ratio: float = _spec(0.3, "-", "Poisson's ratio (steel)", "docs/model.md",
                                  low=0.0, high=0.5, low_open=True)
 
     # --- lumped masses and inertias ----------------------------------------------------
     inertia_drive: float = _spec(4.3e-3, "kg m^2", "motor (drive side) inertia J_d",
                                  "Chaari et al., Shock Vib. 19(4) 2012", **POSITIVE)
     inertia_gear: float = _spec(5.88e-3, "kg m^2", "gear inertia J_g",
-                                "solid steel disc at the pitch radius, b = 20 mm (model-sources)",
+                                "solid steel disc at the pitch radius, b = 20 mm (docs/model.md)",
                                 **POSITIVE)
     inertia_pinion: float = _spec(1.30e-3, "kg m^2", "pinion inertia J_p",
-                                  "solid steel disc at the pitch radius, b = 20 mm (model-sources)",
+                                  "solid steel disc at the pitch radius, b = 20 mm (docs/model.md)",
                                   **POSITIVE)
     inertia_load: float = _spec(4.5e-3, "kg m^2", "load inertia J_L", "Chaari et al. 2012",
                                 **POSITIVE)
     mass_gear: float = _spec(2.40, "kg", "gear (and drive-shaft bearing block) mass m_g",
-                             "solid steel disc, b = 20 mm (model-sources)", **POSITIVE)
+                             "solid steel disc, b = 20 mm (docs/model.md)", **POSITIVE)
     mass_pinion: float = _spec(1.13, "kg", "pinion (and driven-shaft bearing block) mass m_p",
-                               "solid steel disc, b = 20 mm (model-sources)", **POSITIVE)
+                               "solid steel disc, b = 20 mm (docs/model.md)", **POSITIVE)
 
     # --- shafts and bearings --------------------------------------------------------------
     shaft_stiffness: float = _spec(1e5, "N m/rad", "torsional stiffness K_s of both shafts",
@@ -112,7 +112,7 @@ class RigParameters:
     mesh_damping_ratio: float = _spec(0.07, "-",
                                       "mesh damping ratio zeta: C_m(t) = 2 zeta sqrt(k_mean m_eq) "
                                       "K_m(t) / k_mean, m_eq the torsional equivalent mass",
-                                      "typical value (model-sources)", low=0.0, high=1.0)
+                                      "typical value (docs/model.md)", low=0.0, high=1.0)
     stiffness_table: str = _spec("", "path",
                                  "CSV of theta_g [rad], K_m [N/m] over one mesh period; empty: "
                                  "analytical potential energy method", "user")

@@ -59,7 +59,7 @@ _GAUSS_T, _GAUSS_W = np.polynomial.legendre.leggauss(48)
 
 # Sainsot, Velex & Duverger (2004), J. Mech. Des. 126(4) 748-752, Table 1, fit of the
 # fillet-foundation deflection: X* = A/theta_f^2 + B h_f^2 + C h_f/theta_f + D/theta_f + E h_f + F.
-# Rows L*, M*, P*, Q*; columns A..F (as tabulated in docs/model-sources.md).
+# Rows L*, M*, P*, Q*; columns A..F (Sainsot et al. 2004, as docs/model.md tabulates them).
 _SAINSOT_COEFFICIENTS = np.array(
     [
         [-5.574e-5, -1.9986e-3, -2.3015e-4, 4.7702e-3, 0.0271, 6.8045],  # L*

@@ -1,7 +1,7 @@
 """Sliding friction at the tooth contacts (paper Section 2.4, eqs. 11-16; Xu et al. 2007).
 
 The reference coefficient is the regression of Xu, Kahraman, Anderson & Maddock (2007) as
-written in docs/model-sources.md, evaluated here term by term with powers in the units of
+written in docs/model.md, evaluated here term by term with powers in the units of
 the fit (GPa, cP, m/s, m, um), independently of the module's log-sum form.
 """
 
@@ -29,7 +29,7 @@ from gear_whine_ros.physics.load_sharing import load_share
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.topics import MESH_FIELDS
 
-# docs/model-sources.md, Xu et al. (2007) coefficient table b1..b9.
+# docs/model.md, Xu et al. (2007) coefficient table b1..b9.
 B = (-8.916465, 1.03303, 1.036077, -0.354068, 2.812084, -0.100601, 0.752755, -0.390958,
      0.620305)
 

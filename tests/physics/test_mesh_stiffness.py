@@ -55,7 +55,7 @@ def test_table_is_positive_and_of_the_expected_size(table) -> None:
     _, k = table.table(2000)
     assert np.all(k > 0.0)
     # The potential energy method with the fillet term: ~0.53 of the ISO 6336 estimate
-    # (4.6e8 N/m) for this pair, as docs/model-sources.md anticipates (~0.56).
+    # (4.6e8 N/m) for this pair, as docs/model.md anticipates (~0.56).
     assert 2.0e8 < table.mean < 3.0e8
 
 

@@ -22,7 +22,7 @@ from gear_whine_ros.physics.tooth_stiffness import (
 )
 
 # The pair of the paper (70-tooth driving gear, 48-tooth pinion) with the assumed
-# face width, bore and steel of docs/model-sources.md.
+# face width, bore and steel of docs/model.md.
 MODULE = 2e-3  # [m]
 ALPHA = np.radians(20.0)  # [rad]
 FACE = 20e-3  # [m]
@@ -141,7 +141,7 @@ def test_beam_terms_match_direct_quadrature_over_tooth_height(wheel):
 
 
 def test_fillet_term_matches_sainsot_polynomial_recomputed():
-    # Sainsot et al. (2004) coefficients, typed again from docs/model-sources.md.
+    # Sainsot et al. (2004) coefficients, typed again from docs/model.md.
     table = {
         "L": (-5.574e-5, -1.9986e-3, -2.3015e-4, 4.7702e-3, 0.0271, 6.8045),
         "M": (60.111e-5, 28.100e-3, -83.431e-4, -9.9256e-3, 0.1624, 0.9086),

@@ -32,7 +32,7 @@ def test_rig_parameters_are_declared_with_descriptors_and_defaults() -> None:
         params = declare(node, RigParameters)
         assert params == RigParameters()
         d = node.describe_parameter("mass_gear")
-        assert "[kg]" in d.description and "model-sources" in d.description
+        assert "[kg]" in d.description and "docs/model.md" in d.description
         assert d.floating_point_range[0].from_value == 0.0
         assert node.describe_parameter("teeth_gear").integer_range[0].to_value == 400
         assert "xu, none" in node.describe_parameter("friction").additional_constraints
