@@ -27,7 +27,7 @@ from foxglove.websocket import Capability
 
 from gear_whine_ros.bag.rig_bag import TYPESTORE
 from gear_whine_ros.errors import ParameterError
-from gear_whine_ros.physics.parameters import _check, _spec
+from gear_whine_ros.options import check, spec
 from gear_whine_ros.topics import LIVE_TOPICS, TopicSpec
 
 HOST = "127.0.0.1"  # loopback only, by design (module doc)
@@ -46,9 +46,9 @@ _STAMP_BE = struct.Struct(">iI")
 class FoxgloveOptions:
     """Parameters of the live view (foxglove_node), checked like the rig's."""
 
-    port: int = _spec(DEFAULT_PORT, "-", "TCP port of the WebSocket server on 127.0.0.1 "
+    port: int = spec(DEFAULT_PORT, "-", "TCP port of the WebSocket server on 127.0.0.1 "
                       "(0: any free port, printed at start)", "chosen", low=0, high=65535)
-    max_rate: float = _spec(200.0, "Hz", "most messages forwarded per topic and second of "
+    max_rate: float = spec(200.0, "Hz", "most messages forwarded per topic and second of "
                             "wall time; the rest are dropped (a plot needs no 10 kHz, and "
                             "the browser could not keep up with 10 topics at 10 kHz)",
                             "chosen", low=0.0, low_open=True, high=10000.0)
@@ -59,7 +59,7 @@ class FoxgloveOptions:
         if not isinstance(self.max_rate, (int, float)) or isinstance(self.max_rate, bool):
             raise ParameterError(f"parameter 'max_rate' = {self.max_rate!r} must be a number")
         for f in dataclasses.fields(self):
-            _check(f, getattr(self, f.name))
+            check(f, getattr(self, f.name))
 
 
 def header_stamp(data: bytes) -> int | None:

@@ -22,8 +22,8 @@ kernel_jit = njit(cache=True, _nrt=False, fastmath=FAST, error_model="numpy", no
 
 # The right-hand side and its helpers, called four times per RK4 step: numba compiles
 # each function on its own and LLVM does not inline across them; numba's IR inlining
-# into the step does (measured: kernel 19.9x -> 22.9x real time at the default step,
-# for about 2 s more of first compilation).
+# into the step does: about 15 % more kernel speed at the default step (bench/plant.py),
+# for about 2 s more of first compilation.
 kernel_inline = njit(cache=True, _nrt=False, fastmath=FAST, error_model="numpy",
                      nogil=True, inline="always")
 

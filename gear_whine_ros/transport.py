@@ -52,9 +52,10 @@ from typing import Any
 import numpy as np
 
 from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.options import check, coerce, spec
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.motor import MAX_ORDER, HarmonicRipple, HeldRipple
-from gear_whine_ros.physics.parameters import MAX_TEETH, _check, _coerce, _spec
+from gear_whine_ros.physics.parameters import MAX_TEETH
 from gear_whine_ros.topics import JOINT_NAMES, MESH_FIELDS
 
 TRANSPORTS = ("blocks", "samples")
@@ -65,19 +66,19 @@ WEIGHT_DECIMATION = 10  # /fxlms/weights: about one per ten ticks
 class Transport:
     """How the graph (and the offline runner) moves samples and commands."""
 
-    transport: str = _spec("blocks", "-", "blocks: samples in blocks of block_size, the "
+    transport: str = spec("blocks", "-", "blocks: samples in blocks of block_size, the "
                            "PID once per block, the ripple synthesised by the motor from "
                            "harmonic coefficients (real time at 10 kHz); samples: a message "
                            "per sample and a held ripple sample per period (the paper's "
                            "timing)", "chosen", choices=TRANSPORTS)
-    block_size: int = _spec(20, "samples", "blocks transport: samples per "
+    block_size: int = spec(20, "samples", "blocks transport: samples per "
                             "/rig/sensor_block, the control period (a 500 Hz speed loop at "
                             "10 kHz)", "measured: 10 kHz in real time here with the fewest "
                             "late blocks (bench/graph.py)", low=1, high=1000)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            _check(f, getattr(self, f.name))
+            check(f, getattr(self, f.name))
 
     @property
     def blocks(self) -> bool:
@@ -95,7 +96,7 @@ class Transport:
         unknown = sorted(set(values) - set(names))
         if unknown:
             raise ParameterError(f"{origin}: unknown transport option(s) {', '.join(unknown)}")
-        kwargs = {k: _coerce(names[k], v, origin) for k, v in values.items()}
+        kwargs = {k: coerce(names[k], v, origin) for k, v in values.items()}
         try:
             return cls(**kwargs)
         except ParameterError as exc:

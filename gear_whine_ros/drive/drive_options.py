@@ -21,7 +21,7 @@ import can
 from gear_whine_ros.drive.bus_load import MAX_LOAD, bus_load, drive_traffic
 from gear_whine_ros.drive.ripple_guard import GuardConfig
 from gear_whine_ros.errors import ParameterError
-from gear_whine_ros.physics.parameters import _check, _spec
+from gear_whine_ros.options import check, spec
 
 SINKS = ("topic", "odrive", "cia402")
 
@@ -37,23 +37,23 @@ def check_interface(interface: str) -> None:
 class DriveOptions:
     """The torque sink of fxlms_node (parameters `drive.<name>`)."""
 
-    sink: str = _spec("topic", "-", "topic: the emulated motor's command topic "
+    sink: str = spec("topic", "-", "topic: the emulated motor's command topic "
                       "(/drive/ripple_coefficients with blocks, /drive/torque_ripple with "
                       "samples); "
                       "odrive: ODrive CANSimple frames; cia402: CANopen CiA 402 cyclic "
                       "synchronous torque (RPDO1: target torque INT16 per mille)", "chosen",
                       choices=SINKS)
-    interface: str = _spec("virtual", "-", "python-can interface (virtual: in-process bus; "
+    interface: str = spec("virtual", "-", "python-can interface (virtual: in-process bus; "
                            "socketcan on a rig)", "python-can")
-    channel: str = _spec("gear_whine", "-", "CAN channel (socketcan: e.g. can0)", "chosen")
-    node_id: int = _spec(1, "-", "the drive's CAN node id (ODrive 0-63, CANopen 1-127)",
+    channel: str = spec("gear_whine", "-", "CAN channel (socketcan: e.g. can0)", "chosen")
+    node_id: int = spec(1, "-", "the drive's CAN node id (ODrive 0-63, CANopen 1-127)",
                          "ODrive CANSimple, CiA 301", low=0, high=127)
-    dbc: str = _spec("", "path", "the frames' description: a DBC (odrive) or EDS (cia402) "
+    dbc: str = spec("", "path", "the frames' description: a DBC (odrive) or EDS (cia402) "
                      "file (empty: the shipped one in config/can/)", "chosen")
-    rated_torque: float = _spec(100.0, "N m", "cia402: the motor's rated torque 0x6076, "
+    rated_torque: float = spec(100.0, "N m", "cia402: the motor's rated torque 0x6076, "
                                 "the unit of the per-mille target torque", "drive data sheet",
                                 low=0.0, low_open=True, high=1e5)
-    send_rate: float = _spec(2000.0, "Hz", "torque frames per second; the drive holds each "
+    send_rate: float = spec(2000.0, "Hz", "torque frames per second; the drive holds each "
                              "one (at least twice the highest controlled order: 1.2 kHz for "
                              "order 3 at 200 Hz; with blocks the frames come from the "
                              "coefficients, see bench/can_drive.py for samples); the bus load "
@@ -61,34 +61,34 @@ class DriveOptions:
                              "chosen: within half of a 1 Mbit/s bus for both sinks, with "
                              "the frames the drive sends back", low=0.0, low_open=True,
                              high=20000.0)
-    bitrate: float = _spec(1.0e6, "bit/s", "the CAN bus's bitrate (set on the interface, "
+    bitrate: float = spec(1.0e6, "bit/s", "the CAN bus's bitrate (set on the interface, "
                            "e.g. ip link set can0 type can bitrate 1000000): the bus-load "
                            "budget's capacity", "ISO 11898-1: classical CAN, at most 1 Mbit/s",
                            low=1.0e4, high=1.0e6)
-    limit: float = _spec(20.0, "N m", "|torque ripple| sent, at most", "chosen", low=0.0,
+    limit: float = spec(20.0, "N m", "|torque ripple| sent, at most", "chosen", low=0.0,
                          low_open=True, high=1e4)
-    slew_rate: float = _spec(5.0e4, "N m/s", "change of the ripple sent, at most", "chosen",
+    slew_rate: float = spec(5.0e4, "N m/s", "change of the ripple sent, at most", "chosen",
                              low=0.0, low_open=True, high=1e9)
-    watchdog: float = _spec(0.01, "s", "without fresh encoder and error data for this long "
+    watchdog: float = spec(0.01, "s", "without fresh encoder and error data for this long "
                             "the ripple fades to zero", "chosen", low=0.0, low_open=True,
                             high=10.0)
-    fade_time: float = _spec(0.02, "s", "ramp of the ripple to zero (stale input, disable) "
+    fade_time: float = spec(0.02, "s", "ramp of the ripple to zero (stale input, disable) "
                              "and back (enable)", "chosen", low=0.0, low_open=True, high=10.0)
-    enabled: bool = _spec(True, "-", "the ripple is sent (false: faded out); may be set at "
+    enabled: bool = spec(True, "-", "the ripple is sent (false: faded out); may be set at "
                           "run time: ros2 param set /fxlms_node drive.enabled false",
                           "chosen")
-    sync: bool = _spec(False, "-", "cia402: a SYNC producer: RPDO1 synchronous "
+    sync: bool = spec(False, "-", "cia402: a SYNC producer: RPDO1 synchronous "
                        "(transmission type 1), applied by the drive at the SYNC (COB-ID 0x80, "
                        "no counter) the sink sends after each RPDO; 0x1006 = the frame period; "
                        "the drive takes 3 periods without a SYNC as a lost link (0x6007: "
                        "fault). A Python timer's jitter may exceed a real drive's SYNC "
                        "monitoring: check its tolerance first", "CiA 301 (SYNC, 0x1005, 0x1006), "
                        "CiA 402-2 (cyclic synchronous torque)")
-    master_node_id: int = _spec(127, "-", "cia402: this controller's CANopen node id, its "
+    master_node_id: int = spec(127, "-", "cia402: this controller's CANopen node id, its "
                                 "heartbeat's COB-ID 0x700 + id that the drive's consumer "
                                 "0x1016 watches (not the drive's node_id)", "CiA 301 "
                                 "(heartbeat)", low=1, high=127)
-    emulated_drive: bool = _spec(True, "-", "run the drive's far side in this process on the "
+    emulated_drive: bool = spec(True, "-", "run the drive's far side in this process on the "
                                  "virtual bus and publish the torque it applies "
                                  "(/drive/ripple_samples per block with blocks, "
                                  "/drive/torque_ripple with samples; false: a real drive)",
@@ -96,7 +96,7 @@ class DriveOptions:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            _check(f, getattr(self, f.name))
+            check(f, getattr(self, f.name))
         if self.sink != "topic":  # at start, not at configure when the bus is opened
             check_interface(self.interface)
         if self.sink != "topic" and self.emulated_drive and self.interface != "virtual":

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gear_whine_ros.physics.parameters import _check, _spec
+from gear_whine_ros.options import check, spec
 
 # Coefficients of kernel.motor_torque.
 M_ON, M_DECAY, M_MEAN, M_DELAY, M_LIMIT, M_QUANTUM = range(6)
@@ -42,26 +42,26 @@ MAX_DELAY = 0.01  # [s]
 class InverterParameters:
     """The drive's inverter (plant_node parameters, `gear-whine simulate --config`)."""
 
-    current_loop_bandwidth: float = _spec(
+    current_loop_bandwidth: float = spec(
         0.0, "Hz", "bandwidth of the closed current loop, first order (0: ideal)",
         "traction inverters switching at 10 kHz: 1-2 kHz (Harnefors & Nee 1998: an "
         "IMC-tuned PI loop is first order)", low=0.0, high=1e5)
-    inverter_delay: float = _spec(
+    inverter_delay: float = spec(
         0.0, "s", "computation and PWM delay from command to voltage, rounded to whole "
         "physics steps (0: none)", "1.5 switching periods (Bae & Sul 2003): 150 us at "
         "10 kHz (13 steps of 11.1 us: 144 us)",
         low=0.0, high=MAX_DELAY)
-    torque_limit: float = _spec(
+    torque_limit: float = spec(
         0.0, "N m", "largest magnitude of M_d (0: unlimited)", "the motor's peak torque", low=0.0,
         high=1e5)
-    torque_resolution: float = _spec(
+    torque_resolution: float = spec(
         0.0, "N m", "step of the torque reference (0: continuous)", "a 16-bit reference "
         "over +-327 N m: 0.01 N m; CiA 402 0x6071: 1 per mille of the rated torque",
         low=0.0, high=100.0)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            _check(f, getattr(self, f.name))
+            check(f, getattr(self, f.name))
 
     @property
     def ideal(self) -> bool:

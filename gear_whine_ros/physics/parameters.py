@@ -12,41 +12,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
+from gear_whine_ros import options
 from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.options import NON_NEGATIVE, POSITIVE, check, coerce, spec
 from gear_whine_ros.physics.profiles import ProfileSchedule, schedule_of
 
-INF = math.inf
-
-
-def _spec(
-    default: float | int | str,
-    unit: str,
-    description: str,
-    source: str,
-    low: float = -INF,
-    high: float = INF,
-    low_open: bool = False,
-    choices: tuple[str, ...] | None = None,
-) -> Any:
-    """A dataclass field carrying its unit, allowed range and source as metadata."""
-    meta = {
-        "unit": unit,
-        "description": description,
-        "source": source,
-        "low": low,
-        "high": high,
-        "low_open": low_open,
-        "choices": choices,
-    }
-    return field(default=default, metadata=meta)
-
-
-POSITIVE = {"low": 0.0, "low_open": True}
 MAX_TEETH = 400  # teeth of a gear, at most
-NON_NEGATIVE = {"low": 0.0}
 
 
 @dataclass(frozen=True)
@@ -54,115 +28,115 @@ class RigParameters:
     """Everything the plant needs, in SI units. Construct with :meth:`from_mapping`."""
 
     # --- gear pair geometry (paper, Section 2.2) -------------------------------------
-    teeth_gear: int = _spec(70, "-", "teeth of the driving gear (subscript g)", "paper 2.2",
+    teeth_gear: int = spec(70, "-", "teeth of the driving gear (subscript g)", "paper 2.2",
                             low=12, high=MAX_TEETH)
-    teeth_pinion: int = _spec(48, "-", "teeth of the driven pinion (subscript p)", "paper 2.2",
+    teeth_pinion: int = spec(48, "-", "teeth of the driven pinion (subscript p)", "paper 2.2",
                               low=12, high=MAX_TEETH)
-    module: float = _spec(2e-3, "m", "normal module", "paper 2.2", **POSITIVE, high=0.05)
-    pressure_angle_deg: float = _spec(20.0, "deg", "pressure angle alpha", "paper 2.2",
+    module: float = spec(2e-3, "m", "normal module", "paper 2.2", **POSITIVE, high=0.05)
+    pressure_angle_deg: float = spec(20.0, "deg", "pressure angle alpha", "paper 2.2",
                                       low=10.0, high=35.0)
-    addendum_coefficient: float = _spec(1.0, "-", "addendum / module",
+    addendum_coefficient: float = spec(1.0, "-", "addendum / module",
                                         "assumed: standard full-depth tooth (ISO 53)",
                                         low=0.5, high=1.5)
-    dedendum_coefficient: float = _spec(1.25, "-", "dedendum / module",
+    dedendum_coefficient: float = spec(1.25, "-", "dedendum / module",
                                         "assumed: standard full-depth tooth (ISO 53)",
                                         low=0.8, high=1.6)
-    face_width: float = _spec(0.020, "m", "face width b (both gears)",
+    face_width: float = spec(0.020, "m", "face width b (both gears)",
                               "assumed (paper gives none), docs/model.md", **POSITIVE, high=0.5)
-    bore_diameter_gear: float = _spec(0.020, "m", "bore diameter of the gear (fillet foundation)",
+    bore_diameter_gear: float = spec(0.020, "m", "bore diameter of the gear (fillet foundation)",
                                       "assumed (paper gives none), docs/model.md", **POSITIVE)
-    bore_diameter_pinion: float = _spec(0.020, "m", "bore diameter of the pinion",
+    bore_diameter_pinion: float = spec(0.020, "m", "bore diameter of the pinion",
                                         "assumed (paper gives none), docs/model.md", **POSITIVE)
-    youngs_modulus: float = _spec(206e9, "Pa", "Young's modulus (steel)", "docs/model.md",
+    youngs_modulus: float = spec(206e9, "Pa", "Young's modulus (steel)", "docs/model.md",
                                   low=1e9, high=1e12)
-    poisson_ratio: float = _spec(0.3, "-", "Poisson's ratio (steel)", "docs/model.md",
+    poisson_ratio: float = spec(0.3, "-", "Poisson's ratio (steel)", "docs/model.md",
                                  low=0.0, high=0.5, low_open=True)
 
     # --- lumped masses and inertias ----------------------------------------------------
-    inertia_drive: float = _spec(4.3e-3, "kg m^2", "motor (drive side) inertia J_d",
+    inertia_drive: float = spec(4.3e-3, "kg m^2", "motor (drive side) inertia J_d",
                                  "Chaari et al., Shock Vib. 19(4) 2012", **POSITIVE)
-    inertia_gear: float = _spec(5.88e-3, "kg m^2", "gear inertia J_g",
+    inertia_gear: float = spec(5.88e-3, "kg m^2", "gear inertia J_g",
                                 "solid steel disc at the pitch radius, b = 20 mm (docs/model.md)",
                                 **POSITIVE)
-    inertia_pinion: float = _spec(1.30e-3, "kg m^2", "pinion inertia J_p",
+    inertia_pinion: float = spec(1.30e-3, "kg m^2", "pinion inertia J_p",
                                   "solid steel disc at the pitch radius, b = 20 mm (docs/model.md)",
                                   **POSITIVE)
-    inertia_load: float = _spec(4.5e-3, "kg m^2", "load inertia J_L", "Chaari et al. 2012",
+    inertia_load: float = spec(4.5e-3, "kg m^2", "load inertia J_L", "Chaari et al. 2012",
                                 **POSITIVE)
-    mass_gear: float = _spec(2.40, "kg", "gear (and drive-shaft bearing block) mass m_g",
+    mass_gear: float = spec(2.40, "kg", "gear (and drive-shaft bearing block) mass m_g",
                              "solid steel disc, b = 20 mm (docs/model.md)", **POSITIVE)
-    mass_pinion: float = _spec(1.13, "kg", "pinion (and driven-shaft bearing block) mass m_p",
+    mass_pinion: float = spec(1.13, "kg", "pinion (and driven-shaft bearing block) mass m_p",
                                "solid steel disc, b = 20 mm (docs/model.md)", **POSITIVE)
 
     # --- shafts and bearings --------------------------------------------------------------
-    shaft_stiffness: float = _spec(1e5, "N m/rad", "torsional stiffness K_s of both shafts",
+    shaft_stiffness: float = spec(1e5, "N m/rad", "torsional stiffness K_s of both shafts",
                                    "Chaari et al. 2012", **POSITIVE)
-    shaft_damping: float = _spec(23.1, "N m s/rad", "torsional damping C_s of both shafts",
+    shaft_damping: float = spec(23.1, "N m s/rad", "torsional damping C_s of both shafts",
                                  "Luo et al., MSSP 119 (2019)", **NON_NEGATIVE)
-    bearing_stiffness_x: float = _spec(1e8, "N/m", "bearing stiffness K_bx (PLOA)",
+    bearing_stiffness_x: float = spec(1e8, "N/m", "bearing stiffness K_bx (PLOA)",
                                        "Chaari et al. 2012", **POSITIVE)
-    bearing_stiffness_y: float = _spec(1e8, "N/m", "bearing stiffness K_by (LOA)",
+    bearing_stiffness_y: float = spec(1e8, "N/m", "bearing stiffness K_by (LOA)",
                                        "Chaari et al. 2012", **POSITIVE)
-    bearing_damping_x: float = _spec(2.134e4, "N s/m", "bearing damping C_bx (PLOA)",
+    bearing_damping_x: float = spec(2.134e4, "N s/m", "bearing damping C_bx (PLOA)",
                                      "Luo et al. 2019", **NON_NEGATIVE)
-    bearing_damping_y: float = _spec(2.134e4, "N s/m", "bearing damping C_by (LOA)",
+    bearing_damping_y: float = spec(2.134e4, "N s/m", "bearing damping C_by (LOA)",
                                      "Luo et al. 2019", **NON_NEGATIVE)
 
     # --- mesh -----------------------------------------------------------------------------
-    mesh_damping_ratio: float = _spec(0.07, "-",
+    mesh_damping_ratio: float = spec(0.07, "-",
                                       "mesh damping ratio zeta: C_m(t) = 2 zeta sqrt(k_mean m_eq) "
                                       "K_m(t) / k_mean, m_eq the torsional equivalent mass",
                                       "typical value (docs/model.md)", low=0.0, high=1.0)
-    stiffness_table: str = _spec("", "path",
+    stiffness_table: str = spec("", "path",
                                  "CSV of theta_g [rad], K_m [N/m] over one mesh period; empty: "
                                  "analytical potential energy method", "user")
-    stiffness_points_per_zone: int = _spec(64, "-",
+    stiffness_points_per_zone: int = spec(64, "-",
                                            "tabulation points per contact zone of the analytical "
                                            "mesh stiffness", "numerics (chosen)", low=8, high=4096)
 
     # --- friction (Xu et al. 2007 EHL fit) ---------------------------------------------
-    friction: str = _spec("xu", "-", "sliding friction model: xu (EHL fit) or none",
+    friction: str = spec("xu", "-", "sliding friction model: xu (EHL fit) or none",
                           "paper 2.4", choices=("xu", "none"))
-    lubricant_viscosity: float = _spec(
+    lubricant_viscosity: float = spec(
         0.029, "Pa s",
         "dynamic viscosity of the 75W-90 oil at the inlet temperature",
         "assumed: 70 degC, Walther (ASTM D341) interpolation of typical 75W-90 data "
         "(100 mm^2/s at 40 degC, 15 mm^2/s at 100 degC), density 870 kg/m^3",
         **POSITIVE, high=1.0)
-    surface_roughness: float = _spec(0.5e-6, "m", "composite RMS roughness S of the flanks",
+    surface_roughness: float = spec(0.5e-6, "m", "composite RMS roughness S of the flanks",
                                      "assumed: ground gears", **POSITIVE, high=5e-6)
 
     # --- operating point (paper, Section 4) ---------------------------------------------
-    load_torque: float = _spec(20.0, "N m", "load torque M_L on the load side", "paper 4",
+    load_torque: float = spec(20.0, "N m", "load torque M_L on the load side", "paper 4",
                                low=-1e4, high=1e4)
-    mesh_frequency: float = _spec(200.0, "Hz", "target mesh frequency (PID set point)",
+    mesh_frequency: float = spec(200.0, "Hz", "target mesh frequency (PID set point)",
                                   "paper 4", **POSITIVE, high=5000.0)
-    speed_profile: str = _spec("", "profile", "the mesh frequency against time: constant[:V], "
+    speed_profile: str = spec("", "profile", "the mesh frequency against time: constant[:V], "
                                "ramp:V0:V1:DURATION[:START], steps:T=V,... or a CSV file "
                                "(t, mesh_frequency); empty: mesh_frequency throughout",
                                "physics/profiles.py")
-    load_profile: str = _spec("", "profile", "the load torque against time, written as "
+    load_profile: str = spec("", "profile", "the load torque against time, written as "
                               "speed_profile (CSV: t, load_torque); empty: load_torque "
                               "throughout", "physics/profiles.py")
 
     # --- numerics and data acquisition ---------------------------------------------------
-    time_step: float = _spec(1.0 / 90000.0, "s",
+    time_step: float = spec(1.0 / 90000.0, "s",
                              "internal RK4 step (reduced to divide the sensor period): nine "
                              "steps per 10 kHz sample; the paper used 1e-6",
                              "measured: the largest divisor of 1e-4 s with a TE error below "
                              "1e-4 of TE p-p (8.0e-5; 1e-5 s gives 5.2e-5)", low=1e-7,
                              high=1e-4)
-    sensor_rate: float = _spec(10000.0, "Hz", "sensor and control rate",
+    sensor_rate: float = spec(10000.0, "Hz", "sensor and control rate",
                                "chosen: > 16x mesh order 3 (600 Hz)",
                                low=100.0, high=100000.0)
-    start: str = _spec("feedforward", "-",
+    start: str = spec("feedforward", "-",
                        "initial state: rest (standstill, no torque) or feedforward (static "
                        "equilibrium at the target speed, PID integrator preset)", "chosen",
                        choices=("rest", "feedforward"))
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            _check(f, getattr(self, f.name))
+            check(f, getattr(self, f.name))
         _ = self.profiles  # a malformed profile is refused here, naming it
 
     @property
@@ -220,7 +194,7 @@ class RigParameters:
                 raise ParameterError(
                     f"{origin}: unknown parameter '{key}' (known: see README parameter table)"
                 )
-            kwargs[key] = _coerce(names[key], value, origin)
+            kwargs[key] = coerce(names[key], value, origin)
         try:
             return cls(**kwargs)
         except ParameterError as exc:
@@ -234,64 +208,6 @@ class RigParameters:
         return dataclasses.asdict(self)
 
 
-def _coerce(f: dataclasses.Field, value: Any, origin: str) -> Any:
-    """Accept ints for floats (YAML writes 20 for 20.0); refuse everything else by name."""
-    kind = type(f.default)
-    if kind is bool:
-        if not isinstance(value, bool):
-            raise ParameterError(f"{origin}: parameter '{f.name}' must be true or false, "
-                                 f"got {value!r}")
-        return value
-    if kind is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if kind is int and isinstance(value, float) and value.is_integer():
-        return int(value)
-    if not isinstance(value, kind) or isinstance(value, bool):
-        raise ParameterError(
-            f"{origin}: parameter '{f.name}' must be {kind.__name__}, got {value!r}"
-        )
-    return value
-
-
-def _check(f: dataclasses.Field, value: Any) -> None:
-    meta = f.metadata
-    if meta.get("choices"):
-        if value not in meta["choices"]:
-            raise ParameterError(
-                f"parameter '{f.name}' = {value!r} is not one of {', '.join(meta['choices'])}"
-            )
-        return
-    if isinstance(value, (str, bool)):
-        return
-    low, high, low_open = meta["low"], meta["high"], meta["low_open"]
-    ok = math.isfinite(value) and (value > low if low_open else value >= low) and value <= high
-    if not ok:
-        bracket = "(" if low_open else "["
-        raise ParameterError(
-            f"parameter '{f.name}' = {value!r} is outside the allowed range "
-            f"{bracket}{low:g}, {high:g}] {meta['unit']}"
-        )
-
-
 def parameter_table(cls: type = RigParameters) -> str:
-    """Markdown table of every parameter of `cls` (fields made with _spec): name, default,
-    unit, range, description, source."""
-    rows = ["| parameter | default | unit | allowed | description | source |",
-            "|---|---|---|---|---|---|"]
-    for f in dataclasses.fields(cls):
-        m = f.metadata
-        default = f"`{f.default!r}`" if f.default != "" else "(empty)"
-        rows.append(f"| `{f.name}` | {default} | {m['unit']} | {_allowed(m)} | "
-                    f"{m['description']} | {m['source']} |")
-    return "\n".join(rows)
-
-
-def _allowed(meta: Mapping[str, Any]) -> str:
-    if meta["choices"]:
-        return ", ".join(meta["choices"])
-    if meta["unit"] == "path":
-        return "file"
-    if meta["unit"] == "profile":
-        return "a profile"
-    bracket = "(" if meta["low_open"] else "["
-    return f"{bracket}{meta['low']:g}, {meta['high']:g}]"
+    """options.parameter_table of the rig's parameters by default."""
+    return options.parameter_table(cls)

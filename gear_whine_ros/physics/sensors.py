@@ -33,8 +33,8 @@ import numpy as np
 
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.jit import kernel_jit
+from gear_whine_ros.options import check, spec
 from gear_whine_ros.physics import kernel as kn
-from gear_whine_ros.physics.parameters import _check, _spec
 
 SOURCES = ("encoder", "accelerometer")
 N_NOISE = 8  # normal variates per tick: 4 accelerometers, 4 angular accelerometers
@@ -52,49 +52,49 @@ N_STATE = 9
 class SensorParameters:
     """The rig's sensors (plant_node parameters, `gear-whine simulate --config`)."""
 
-    encoder_counts: int = _spec(0, "counts/rev", "encoder resolution after interpolation "
+    encoder_counts: int = spec(0, "counts/rev", "encoder resolution after interpolation "
                                 "(0: ideal angle)", "e.g. a 2048-line sin/cos encoder "
                                 "interpolated 4096-fold: 2^23 (Heidenhain ERN 1387 class)",
                                 low=0, high=2**32)
-    encoder_lines: int = _spec(0, "lines/rev", "signal periods of a sin/cos encoder per "
+    encoder_lines: int = spec(0, "lines/rev", "signal periods of a sin/cos encoder per "
                                "revolution (0: no interpolation error)", "Heidenhain ERN "
                                "1387: 2048", low=0, high=2**20)
-    encoder_interpolation_error: float = _spec(
+    encoder_interpolation_error: float = spec(
         0.0, "rad", "amplitude of the interpolation error, periodic in the line period",
         "sin/cos encoders: about 1 % of a signal period (Heidenhain, 'Interpolation "
         "error' in the encoder catalogues)", low=0.0, high=0.01)
-    angular_acceleration_source: str = _spec(
+    angular_acceleration_source: str = spec(
         "encoder", "-", "where the angular accelerations come from: the encoder's counts "
         "differentiated twice, or angular accelerometers", "chosen", choices=SOURCES)
-    accelerometer_noise_density: float = _spec(
+    accelerometer_noise_density: float = spec(
         0.0, "m/s^2/sqrt(Hz)", "white noise of the bearing accelerometers",
         "IEPE accelerometers, 100 mV/g class: 2e-4 to 1e-3 (20-100 ug/sqrt(Hz))",
         low=0.0, high=1.0)
-    accelerometer_sensitivity_error: float = _spec(
+    accelerometer_sensitivity_error: float = spec(
         0.0, "-", "relative gain error of the bearing accelerometers",
         "IEPE calibration tolerance +-5 %", low=-0.2, high=0.2)
-    accelerometer_range: float = _spec(
+    accelerometer_range: float = spec(
         0.0, "m/s^2", "full scale of the accelerometer channel's ADC (0: unlimited)",
         "IEPE 100 mV/g into a +-10 V input: 981 m/s^2", low=0.0, high=1e6)
-    angular_accelerometer_noise_density: float = _spec(
+    angular_accelerometer_noise_density: float = spec(
         0.0, "rad/s^2/sqrt(Hz)", "white noise of the angular accelerometers",
         "chosen: a pair of IEPE accelerometers 0.1 m apart, 2e-4 m/s^2/sqrt(Hz) each, "
         "gives about 3e-3", low=0.0, high=100.0)
-    angular_accelerometer_sensitivity_error: float = _spec(
+    angular_accelerometer_sensitivity_error: float = spec(
         0.0, "-", "relative gain error of the angular accelerometers", "as the "
         "accelerometers'", low=-0.2, high=0.2)
-    angular_accelerometer_range: float = _spec(
+    angular_accelerometer_range: float = spec(
         0.0, "rad/s^2", "full scale of the angular accelerometers' ADC (0: unlimited)",
         "chosen", low=0.0, high=1e8)
-    adc_bits: int = _spec(0, "bits", "resolution of every accelerometer channel's ADC over "
+    adc_bits: int = spec(0, "bits", "resolution of every accelerometer channel's ADC over "
                           "+-range (0: ideal)", "DAQ cards for vibration: 24 bits",
                           low=0, high=32)
-    noise_seed: int = _spec(0, "-", "seed of the sensor noise (the same seed, the same "
+    noise_seed: int = spec(0, "-", "seed of the sensor noise (the same seed, the same "
                             "samples)", "chosen", low=0, high=2**31 - 1)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            _check(f, getattr(self, f.name))
+            check(f, getattr(self, f.name))
         for name in ("encoder_counts", "encoder_lines", "adc_bits", "noise_seed"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool):
