@@ -17,12 +17,12 @@ from collections.abc import Sequence
 
 from gear_whine_ros import __version__, cli_bags
 from gear_whine_ros.cli_args import int_in, positive_float
+from gear_whine_ros.error_signals import NAMES
 from gear_whine_ros.errors import GearWhineError
 
 EXIT_USAGE = 2
 # Mirrors control.fxlms.ERROR_SIGNALS (kept literal so --help needs no numba import).
-ERROR_SIGNAL_CHOICES = ("gear_angular_acceleration", "gear_angular_velocity",
-                        "gear_bearing_loa", "pinion_angular_acceleration")
+ERROR_SIGNAL_CHOICES = NAMES
 
 
 _table_points = int_in(8, 1_000_000)
@@ -400,8 +400,9 @@ def _control(args: argparse.Namespace, params, transport):
         if any(option is not None for option in fxlms_options):
             raise GearWhineError("FxLMS options need --controller A, B or C")
         return None
-    from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
+    from gear_whine_ros.control.fxlms import FxlmsConfig
     from gear_whine_ros.control.secondary_path import load_secondary_path
+    from gear_whine_ros.error_signals import CONTROLLERS
     from gear_whine_ros.identification import OPERATING_POINT, inverter_mismatch
     from gear_whine_ros.resources import secondary_path_file
     from gear_whine_ros.simulate import Control
@@ -457,8 +458,9 @@ def _warn_command_path(table: str, blocks: bool) -> None:
 def _whatif(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
+    from gear_whine_ros.control.fxlms import FxlmsConfig
     from gear_whine_ros.control.secondary_path import load_secondary_path
+    from gear_whine_ros.error_signals import CONTROLLERS
     from gear_whine_ros.resources import secondary_path_file
     from gear_whine_ros.whatif import read_recording, what_if
     from gear_whine_ros.whatif_report import figure, format_table
@@ -608,7 +610,7 @@ def _track_orders(args: argparse.Namespace, params, data) -> None:
 def _identify(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from gear_whine_ros.control.fxlms import CONTROLLERS
+    from gear_whine_ros.error_signals import CONTROLLERS
     from gear_whine_ros.errors import InputFileError
     from gear_whine_ros.identification import ChirpSettings, describe, identify, sine_dwell
     from gear_whine_ros.resources import secondary_path_file

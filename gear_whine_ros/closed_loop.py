@@ -31,6 +31,7 @@ from gear_whine_ros.control.pid import (
     PidSpeedController,
     pid_update,
 )
+from gear_whine_ros.error_signals import SIGNALS
 from gear_whine_ros.jit import kernel_jit
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.plant import Plant
@@ -76,13 +77,8 @@ def run_loop(y: np.ndarray, daq: np.ndarray, steps: int, h: float, p: np.ndarray
     return taken
 
 
-# Where each error signal is in a sample row (kernel.sample_period layout).
-ERROR_COLUMNS = {
-    "gear_angular_acceleration": kn.O_ALPHA + 1,
-    "gear_angular_velocity": kn.O_VEL + 1,
-    "gear_bearing_loa": kn.O_ACC + 1,
-    "pinion_angular_acceleration": kn.O_ALPHA + 2,
-}
+# Where each error signal is in a sample row (the contract: error_signals.py).
+ERROR_COLUMNS = {name: signal.row for name, signal in SIGNALS.items()}
 
 
 class ClosedLoop:

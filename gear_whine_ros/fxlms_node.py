@@ -54,6 +54,7 @@ from gear_whine_ros.control.observer import Observer
 from gear_whine_ros.control.secondary_path import command_path_mismatch, load_secondary_path
 from gear_whine_ros.drive.drive_options import DriveOptions
 from gear_whine_ros.drive.lifecycle import ACTIVE, INACTIVE, UNCONFIGURED
+from gear_whine_ros.error_signals import SIGNALS
 from gear_whine_ros.errors import GearWhineError, ParameterError
 from gear_whine_ros.health import ControllerState, Health, drive_health, fxlms_health
 from gear_whine_ros.physics.motor import HarmonicRipple
@@ -71,9 +72,6 @@ from gear_whine_ros.topics import (
     ENCODER,
     FXLMS_COEFFICIENTS,
     FXLMS_WEIGHTS,
-    GEAR_ANGULAR_ACCEL,
-    GEAR_BEARING_IMU,
-    PINION_ANGULAR_ACCEL,
     SENSOR_BLOCK,
 )
 from gear_whine_ros.transport import (
@@ -192,11 +190,7 @@ class FxlmsNode(LifecycleNode):
                                  raw=True)
         self.velocity_error = signal == "gear_angular_velocity"  # from the encoder itself
         if not self.velocity_error:
-            spec, field = {
-                "gear_bearing_loa": (GEAR_BEARING_IMU, "linear_acceleration.y"),
-                "gear_angular_acceleration": (GEAR_ANGULAR_ACCEL, "accel.angular.z"),
-                "pinion_angular_acceleration": (PINION_ANGULAR_ACCEL, "accel.angular.z"),
-            }[signal]
+            spec, field = SIGNALS[signal].topic, SIGNALS[signal].field
             self.error = MessageReader(spec, (field,))
             self.create_subscription(message_class(spec.msgtype), spec.relative,
                                      self.on_error_signal, qos(spec), raw=True)

@@ -29,9 +29,10 @@ import numpy as np
 from scipy import signal
 
 from gear_whine_ros.closed_loop import ERROR_COLUMNS
-from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
+from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.pid import PidGains
 from gear_whine_ros.control.secondary_path import COMMAND_PATH, SecondaryPath
+from gear_whine_ros.error_signals import CONTROLLERS
 from gear_whine_ros.errors import InputFileError, read_text_file
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.inverter import InverterParameters

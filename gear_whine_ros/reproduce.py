@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from gear_whine_ros import analysis
-from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
+from gear_whine_ros.control.fxlms import FxlmsConfig
+from gear_whine_ros.error_signals import CONTROLLERS, own_label
 from gear_whine_ros.errors import InputFileError
 from gear_whine_ros.identification import ChirpSettings, describe, identify, sine_dwell
 from gear_whine_ros.physics.parameters import RigParameters
@@ -167,7 +168,7 @@ def _runs(params: RigParameters, paths: dict, duration: float, bags: Path,
     return data, walls
 
 
-ERROR_LABELS = {"A": "theta_g_ddot", "B": "y_g_ddot", "C": "theta_p_ddot"}
+ERROR_LABELS = {controller: own_label(controller) for controller in CONTROLLERS}
 
 
 def compare_transports(runs: dict[str, dict[str, analysis.BagData]],

@@ -34,8 +34,9 @@ import numpy as np
 
 from gear_whine_ros import analysis
 from gear_whine_ros.closed_loop import ERROR_COLUMNS
-from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
+from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.secondary_path import SecondaryPath
+from gear_whine_ros.error_signals import CONTROLLERS, own_label
 from gear_whine_ros.errors import InputFileError
 from gear_whine_ros.identification import ChirpSettings, identify
 from gear_whine_ros.physics import kernel as kn
@@ -55,7 +56,7 @@ TRANSPORT = Transport()
 CONTROLLER_NAMES = tuple(CONTROLLERS)  # A, B, C
 # The signals each controller is judged on: its own error, and the bearing's y_g''
 # (the whine a housing radiates).
-OWN = {"A": "theta_g_ddot", "B": "y_g_ddot", "C": "theta_p_ddot"}
+OWN = {controller: own_label(controller) for controller in CONTROLLERS}
 WHINE = "y_g_ddot"
 COLUMNS = {label: ERROR_COLUMNS[CONTROLLERS[c]] for c, label in OWN.items()}
 ENCODER_BITS = (10, 12, 14, 16, 18, 20, 22, 24)

@@ -72,9 +72,10 @@ def grid(mesh_frequencies: Iterable[float], loads: Iterable[float],
 def check_cells(cells: list[Cell]) -> None:
     """Refuse, before anything runs, a cell the rig or its controller would refuse: its
     parameters, the PID's limits for its load, the FxLMS's table at its orders."""
-    from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig, FxlmsController
+    from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
     from gear_whine_ros.control.pid import PidGains
     from gear_whine_ros.control.secondary_path import load_secondary_path
+    from gear_whine_ros.error_signals import CONTROLLERS
     from gear_whine_ros.physics.parameters import RigParameters
     from gear_whine_ros.resources import secondary_path_file
 
@@ -96,8 +97,9 @@ def check_cells(cells: list[Cell]) -> None:
 def run_cell(cell: Cell, out: str) -> dict:
     """Run one cell into out/cells/<name>/ (its bag, then result.json) and return the
     result: the order amplitudes of every signal over WINDOW. Deterministic."""
-    from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
+    from gear_whine_ros.control.fxlms import FxlmsConfig
     from gear_whine_ros.control.secondary_path import load_secondary_path
+    from gear_whine_ros.error_signals import CONTROLLERS
     from gear_whine_ros.physics.parameters import RigParameters
     from gear_whine_ros.resources import secondary_path_file
     from gear_whine_ros.simulate import Control, simulate

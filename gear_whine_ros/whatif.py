@@ -33,24 +33,17 @@ from gear_whine_ros.bag.rig_bag import read_rig_bag
 from gear_whine_ros.control.fxlms import S_DIVERGED, S_ENABLED, FxlmsConfig, FxlmsController
 from gear_whine_ros.control.observer import observe, observe_block
 from gear_whine_ros.control.secondary_path import SecondaryPath
+from gear_whine_ros.error_signals import SIGNALS
 from gear_whine_ros.errors import InputFileError
 from gear_whine_ros.jit import kernel_jit
 from gear_whine_ros.topics import (
     ENCODER,
-    GEAR_ANGULAR_ACCEL,
-    GEAR_BEARING_IMU,
-    PINION_ANGULAR_ACCEL,
     TORQUE_RIPPLE,
 )
 from gear_whine_ros.transport import Transport
 
 # Where each error signal is recorded: topic, field (velocity: the gear's column), unit.
-ERROR_FIELDS = {
-    "gear_angular_acceleration": (GEAR_ANGULAR_ACCEL.name, "accel.angular.z", "rad/s^2"),
-    "gear_angular_velocity": (ENCODER.name, "velocity", "rad/s"),
-    "gear_bearing_loa": (GEAR_BEARING_IMU.name, "linear_acceleration.y", "m/s^2"),
-    "pinion_angular_acceleration": (PINION_ANGULAR_ACCEL.name, "accel.angular.z", "rad/s^2"),
-}
+ERROR_FIELDS = {name: (s.topic.name, s.field, s.unit) for name, s in SIGNALS.items()}
 CONVERGED_DB = -20.0  # an order has converged once its residual stays below this
 BLOCK_PERIODS = 2  # mesh periods per point of the residual envelope (10 ms at 200 Hz)
 DEFAULT_CONTROL_START = 0.5  # [s] in a bag without a ripple, as `gear-whine simulate`

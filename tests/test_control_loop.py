@@ -14,8 +14,9 @@ import pytest
 from gear_whine_ros import analysis
 from gear_whine_ros.bag.rig_bag import read_rig_bag
 from gear_whine_ros.closed_loop import ERROR_COLUMNS
-from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
+from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.secondary_path import load_secondary_path
+from gear_whine_ros.error_signals import CONTROLLERS
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file

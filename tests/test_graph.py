@@ -8,8 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
+from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.pid import PidGains
+from gear_whine_ros.error_signals import CONTROLLERS
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.graph import (
     CONTROLLER_SETUPS,

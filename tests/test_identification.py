@@ -9,12 +9,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gear_whine_ros.control.fxlms import CONTROLLERS, ERROR_SIGNALS
 from gear_whine_ros.control.secondary_path import (
     command_path_mismatch,
     command_path_of,
     load_secondary_path,
 )
+from gear_whine_ros.error_signals import CONTROLLERS
+from gear_whine_ros.error_signals import NAMES as ERROR_SIGNALS
 from gear_whine_ros.identification import (
     identify,
     operating_point_of,

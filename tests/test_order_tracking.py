@@ -12,8 +12,9 @@ import pytest
 from gear_whine_ros import analysis, order_tracking
 from gear_whine_ros.analysis import SIGNALS, BagData
 from gear_whine_ros.cli import main as cli_main
-from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
+from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.secondary_path import load_secondary_path
+from gear_whine_ros.error_signals import CONTROLLERS
 from gear_whine_ros.errors import InputFileError
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.resources import secondary_path_file

@@ -13,8 +13,9 @@ from scipy import signal
 
 from gear_whine_ros.bag.bag_reader import read_bag
 from gear_whine_ros.config import load_parameter_file
-from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
+from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.secondary_path import load_secondary_path
+from gear_whine_ros.error_signals import CONTROLLERS
 from gear_whine_ros.graph import NODE_NAMES
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.inverter import InverterParameters

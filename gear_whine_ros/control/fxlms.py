@@ -47,25 +47,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from gear_whine_ros.control.secondary_path import SecondaryPath
+from gear_whine_ros.error_signals import NAMES
 from gear_whine_ros.errors import InputFileError, ParameterError
 from gear_whine_ros.jit import kernel_jit
 from gear_whine_ros.physics.motor import MAX_ORDER, HarmonicRipple
 
-# Error signals, by the sampled quantity they use.
-ERROR_SIGNALS = (
-    "gear_angular_acceleration",
-    "gear_angular_velocity",
-    "gear_bearing_loa",
-    "pinion_angular_acceleration",
-)
-# The paper's controllers. A: its text names theta_g-dot, its figures show the angular
-# acceleration; A uses the acceleration by default, like B and C use accelerations, so
-# the three are compared on the same footing (and the velocity needs no DC removal).
-CONTROLLERS = {
-    "A": "gear_angular_acceleration",
-    "B": "gear_bearing_loa",
-    "C": "pinion_angular_acceleration",
-}
+# The error signals and the paper's controllers: their contract (error_signals.py).
+ERROR_SIGNALS = NAMES
 
 # Coefficient vector of the compiled update (C_ADAPT 0: fixed weights, e.g. a sine dwell).
 C_TEETH, C_KAPPA, C_LEAK, C_LIMIT, C_DT, C_DIVERGE, C_RAMP, C_HIGHPASS, C_ADAPT, C_SPEED_LP = (

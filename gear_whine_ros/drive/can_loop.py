@@ -22,7 +22,7 @@ import numpy as np
 
 from gear_whine_ros import analysis
 from gear_whine_ros.closed_loop import ERROR_COLUMNS
-from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig, FxlmsController
+from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
 from gear_whine_ros.control.pid import PidGains, PidSpeedController
 from gear_whine_ros.control.secondary_path import load_secondary_path
 from gear_whine_ros.drive.cia402 import Cia402Sink
@@ -30,6 +30,7 @@ from gear_whine_ros.drive.emulated_cia402 import EmulatedCia402
 from gear_whine_ros.drive.emulated_odrive import EmulatedOdrive
 from gear_whine_ros.drive.odrive import OdriveFrames, OdriveSink, load_dbc, open_bus
 from gear_whine_ros.drive.ripple_guard import GuardConfig, RippleGuard
+from gear_whine_ros.error_signals import CONTROLLERS
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.parameters import RigParameters

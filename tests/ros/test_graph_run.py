@@ -21,8 +21,9 @@ from rosbags.highlevel import AnyReader
 
 from gear_whine_ros import analysis
 from gear_whine_ros.bag.rig_bag import read_rig_bag
-from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
+from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.secondary_path import load_secondary_path
+from gear_whine_ros.error_signals import CONTROLLERS
 from gear_whine_ros.health import ERROR, OK
 from gear_whine_ros.physics.inverter import InverterParameters
 from gear_whine_ros.physics.parameters import RigParameters

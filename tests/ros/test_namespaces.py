@@ -18,8 +18,9 @@ from rclpy.exceptions import InvalidNamespaceException
 from rclpy.validate_namespace import validate_namespace
 
 from gear_whine_ros.bag.rig_bag import read_rig_bag
-from gear_whine_ros.control.fxlms import CONTROLLERS, FxlmsConfig
+from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.secondary_path import load_secondary_path
+from gear_whine_ros.error_signals import CONTROLLERS
 from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.graph import check_namespace, ros_arguments
 from gear_whine_ros.physics.parameters import RigParameters
