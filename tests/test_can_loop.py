@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gear_whine_ros.drive.can_loop import run_can_loop
+from gear_whine_ros.can_loop import run_can_loop
 from gear_whine_ros.errors import ParameterError
 
 DURATION, START = 1.2, 0.3
