@@ -52,7 +52,7 @@ from gear_whine_ros.errors import InputFileError, ParameterError
 from gear_whine_ros.jit import kernel_jit
 from gear_whine_ros.physics.motor import MAX_ORDER, HarmonicRipple
 
-# The error signals and the paper's controllers: their contract (error_signals.py).
+# The error signals (their contract: error_signals.py).
 ERROR_SIGNALS = NAMES
 
 # Coefficient vector of the compiled update (C_ADAPT 0: fixed weights, e.g. a sine dwell).
