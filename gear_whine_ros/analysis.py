@@ -382,7 +382,7 @@ def figures(runs: dict[str, BagData], windows: dict[str, tuple[float, float]],
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    written.append(_save(fig, out / "psd.png", plt))
+    written.append(save_figure(fig, out / "psd.png", plt))
 
     fig, axes = plt.subplots(2, 2, figsize=(11, 7))
     periods = 3
@@ -414,11 +414,12 @@ def figures(runs: dict[str, BagData], windows: dict[str, tuple[float, float]],
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    written.append(_save(fig, out / "time.png", plt))
+    written.append(save_figure(fig, out / "time.png", plt))
     return written
 
 
-def _save(fig, path: Path, plt) -> Path:
+def save_figure(fig, path: Path, plt) -> Path:
+    """Write a figure as PNG (110 dpi, the package's figures) and close it."""
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

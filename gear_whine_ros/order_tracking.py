@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gear_whine_ros.analysis import DB_REFERENCES, ORDERS, SIGNALS, BagData
+from gear_whine_ros.analysis import DB_REFERENCES, ORDERS, SIGNALS, BagData, save_figure
 from gear_whine_ros.errors import InputFileError
 
 BLOCK_PERIODS = 10  # mesh periods per block: 50 ms at 200 Hz, the speed moves 1 Hz in it
@@ -200,7 +200,7 @@ def figures(tracks: dict[str, OrderTrack], data: dict[str, BagData], out: Path,
     axes[0].set_title(f"Order cuts of {label}")
     axes[-1].set_xlabel("gear speed [rpm]")
     fig.tight_layout()
-    written.append(_save(fig, out / "order_cuts.png", plt))
+    written.append(save_figure(fig, out / "order_cuts.png", plt))
 
     for i, (name, d) in enumerate(data.items()):  # the bag, then its baseline if given
         written.append(_campbell(d, label, modes, name,
@@ -218,7 +218,7 @@ def figures(tracks: dict[str, OrderTrack], data: dict[str, BagData], out: Path,
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
         fig.tight_layout()
-        written.append(_save(fig, out / "attenuation_vs_speed.png", plt))
+        written.append(save_figure(fig, out / "attenuation_vs_speed.png", plt))
     return written
 
 
@@ -257,10 +257,4 @@ def _campbell(d: BagData, label: str, modes: np.ndarray | None, name: str, path:
     ax.set_title(f"Campbell diagram of {label}, {name} (orders dashed, natural "
                  "frequencies dotted)")
     fig.tight_layout()
-    return _save(fig, path, plt)
-
-
-def _save(fig, path: Path, plt) -> Path:
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, plt)

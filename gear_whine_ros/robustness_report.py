@@ -365,7 +365,7 @@ def figures(study: Robustness, out: Path, params: RigParameters | None = None
         axes[0].set_ylabel("attenuation [dB] (to the floor: a bound)")
         axes[0].legend(fontsize=8)
         fig.tight_layout()
-        written.append(_save(fig, out / f"{group}.png", plt))
+        written.append(analysis.save_figure(fig, out / f"{group}.png", plt))
     if study.spectra:
         written += _spectra(study, out, params, plt)
     return written
@@ -395,7 +395,7 @@ def _spectra(study: Robustness, out: Path, params: RigParameters, plt) -> list[P
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    written.append(_save(fig, out / "preset_psd.png", plt))
+    written.append(analysis.save_figure(fig, out / "preset_psd.png", plt))
     fig, axes = plt.subplots(2, 1, figsize=(10, 8))
     segment = SEGMENT_PERIODS / params.mesh_frequency
     for ax, (label, controller) in zip(axes, pairs, strict=True):
@@ -416,14 +416,8 @@ def _spectra(study: Robustness, out: Path, params: RigParameters, plt) -> list[P
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    written.append(_save(fig, out / "preset_orders.png", plt))
+    written.append(analysis.save_figure(fig, out / "preset_orders.png", plt))
     return written
-
-
-def _save(fig, path: Path, plt) -> Path:
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 def write(study: Robustness, out: Path, params: RigParameters | None = None) -> Path:
