@@ -372,51 +372,53 @@ def figures(study: Robustness, out: Path, params: RigParameters | None = None
 
 
 def _spectra(study: Robustness, out: Path, params: RigParameters, plt) -> list[Path]:
-    rate = params.sensor_rate
+    """The preset's PSDs and averaged order spectra: the same panels (no control and the
+    controller, the floor the sensors' density implies), two ways of taking a spectrum."""
     sensors = study.preset.sensors
-    floors = {"y_g_ddot": sensors.accelerometer_noise_density,
-              "theta_g_ddot": sensors.angular_accelerometer_noise_density}
-    pairs = (("y_g_ddot", "B"), ("theta_g_ddot", "A"))
-    written = []
-    fig, axes = plt.subplots(2, 1, figsize=(10, 8))
-    for ax, (label, controller) in zip(axes, pairs, strict=True):
-        ref, ref_name = REFERENCES[UNITS[label]]
-        for run in ("baseline", controller):
-            f, p = analysis.psd(study.spectra[run][label], rate)
-            ax.plot(f, 10 * np.log10(np.maximum(p, 1e-300) / ref**2), lw=0.8,
-                    label="no control" if run == "baseline" else controller)
-        if floors[label]:
-            ax.axhline(20 * np.log10(floors[label] / ref), color="k", ls="--", lw=0.9,
-                       label=f"sensor noise floor ({floors[label]:g} /sqrt(Hz))")
-        ax.set_xlim(0, 1000)
-        ax.set_title(f"PSD of {label} on the preset rig")
-        ax.set_xlabel("frequency [Hz]")
-        ax.set_ylabel(f"dB re {ref_name}/sqrt(Hz)")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    written.append(analysis.save_figure(fig, out / "preset_psd.png", plt))
-    fig, axes = plt.subplots(2, 1, figsize=(10, 8))
+    densities = {"y_g_ddot": sensors.accelerometer_noise_density,
+                 "theta_g_ddot": sensors.angular_accelerometer_noise_density}
     segment = SEGMENT_PERIODS / params.mesh_frequency
-    for ax, (label, controller) in zip(axes, pairs, strict=True):
-        ref, ref_name = REFERENCES[UNITS[label]]
-        for run in ("baseline", controller):
-            orders, amps = analysis.order_spectrum(study.spectra[run]["theta"],
-                                                   study.spectra[run][label],
-                                                   params.teeth_gear)
-            ax.plot(orders, 20 * np.log10(np.maximum(amps, 1e-300) / ref), ".-", lw=0.8,
-                    label="no control" if run == "baseline" else controller)
-        if floors[label]:
-            ax.axhline(20 * np.log10(noise_floor(floors[label], segment) / ref), color="k",
-                       ls="--", lw=0.9, label="floor of an order bin")
-        ax.set_title(f"Averaged order spectrum of {label} on the preset rig "
-                     f"({SEGMENT_PERIODS}-period Hann segments)")
-        ax.set_xlabel("mesh order")
-        ax.set_ylabel(f"dB re {ref_name}")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    written.append(analysis.save_figure(fig, out / "preset_orders.png", plt))
+
+    def psd(run: str, label: str) -> tuple[np.ndarray, np.ndarray]:
+        f, p = analysis.psd(study.spectra[run][label], params.sensor_rate)
+        return f, np.sqrt(p)  # [unit/sqrt(Hz)]
+
+    def orders(run: str, label: str) -> tuple[np.ndarray, np.ndarray]:
+        return analysis.order_spectrum(study.spectra[run]["theta"], study.spectra[run][label],
+                                       params.teeth_gear)
+
+    kinds = (  # file, spectrum, floor of a density and its legend, title, x axis and its
+        #        span, y unit, line style
+        ("preset_psd.png", psd, lambda d: (d, f"sensor noise floor ({d:g} /sqrt(Hz))"),
+         "PSD of {label} on the preset rig", "frequency [Hz]", (0, 1000), "/sqrt(Hz)", "-"),
+        ("preset_orders.png", orders,
+         lambda d: (noise_floor(d, segment), "floor of an order bin"),
+         "Averaged order spectrum of {label} on the preset rig "
+         f"({SEGMENT_PERIODS}-period Hann segments)", "mesh order", None, "", ".-"),
+    )
+    written = []
+    for name, spectrum, floor, title, xlabel, span, per, style in kinds:
+        fig, axes = plt.subplots(2, 1, figsize=(10, 8))
+        for ax, (label, controller) in zip(axes, (("y_g_ddot", "B"), ("theta_g_ddot", "A")),
+                                           strict=True):
+            ref, ref_name = REFERENCES[UNITS[label]]
+            for run in ("baseline", controller):
+                x, amplitude = spectrum(run, label)
+                ax.plot(x, 20 * np.log10(np.maximum(amplitude, 1e-300) / ref), style, lw=0.8,
+                        label="no control" if run == "baseline" else controller)
+            if densities[label]:
+                level, legend = floor(densities[label])
+                ax.axhline(20 * np.log10(level / ref), color="k", ls="--", lw=0.9,
+                           label=legend)
+            if span is not None:
+                ax.set_xlim(*span)
+            ax.set_title(title.format(label=label))
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel(f"dB re {ref_name}{per}")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=8)
+        fig.tight_layout()
+        written.append(analysis.save_figure(fig, out / name, plt))
     return written
 
 
