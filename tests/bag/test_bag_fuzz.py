@@ -33,7 +33,8 @@ from gear_whine_ros.bag.rig_bag import TYPESTORE, RigBagWriter, TickBatch, read_
 from gear_whine_ros.errors import InputFileError
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.simulate import simulate
-from gear_whine_ros.topics import MESH_FIELDS, RIG_TIMING, layout_label
+from gear_whine_ros.topics import RIG_TIMING, layout_label
+from tests.bag.synthetic_ticks import tick_batch
 
 SEED = 20261213
 TRUNCATIONS = 200  # evenly spread cut points, plus every record boundary
@@ -195,16 +196,9 @@ def _ticks(first: int, n: int, weights: bool) -> TickBatch:
     i = np.arange(first, first + n)
     col = lambda k: np.sin(i * (k + 1)) + k  # noqa: E731
     w = i[i % 10 == 9]
-    return TickBatch(
-        time_ns=i * 100_000, position=np.column_stack([col(k) for k in range(4)]),
-        velocity=np.column_stack([col(k) for k in range(4, 8)]),
-        gear_bearing_accel=np.column_stack([col(8), col(9)]),
-        pinion_bearing_accel=np.column_stack([col(10), col(11)]),
-        gear_angular_accel=col(12), pinion_angular_accel=col(13), steady_torque=col(14),
-        torque_ripple=col(15), drive_torque=col(16),
-        mesh=np.column_stack([col(20 + k) for k in range(len(MESH_FIELDS))]),
-        weights=np.column_stack([w * 0.5, w * 0.25]) if weights else None,
-        weights_time_ns=w * 100_000 if weights else None)
+    return tick_batch(col, i * 100_000,
+                      np.column_stack([w * 0.5, w * 0.25]) if weights else None,
+                      w * 100_000 if weights else None)
 
 
 def _timing(k: int) -> bytes:

@@ -28,12 +28,12 @@ from gear_whine_ros.bag.raw_writer import RawBagWriter
 from gear_whine_ros.bag.repair import repair
 from gear_whine_ros.bag.rig_bag import TYPESTORE, RigBagWriter, TickBatch, rosbags_qos
 from gear_whine_ros.topics import (
-    MESH_FIELDS,
     RIG_TIMING,
     TICK_TOPICS,
     TOPICS_BY_NAME,
     layout_label,
 )
+from tests.bag.synthetic_ticks import tick_batch
 
 SPECS = {**TOPICS_BY_NAME, RIG_TIMING.name: RIG_TIMING}
 
@@ -267,15 +267,7 @@ def _ticks(first: int, n: int) -> TickBatch:
     i = np.arange(first, first + n)
     col = lambda k: np.cos(i * (k + 1)) * (k + 1)  # noqa: E731
     w = i[i % 25 == 24]
-    return TickBatch(
-        time_ns=i * 100_000, position=np.column_stack([col(k) for k in range(4)]),
-        velocity=np.column_stack([col(k) for k in range(4, 8)]),
-        gear_bearing_accel=np.column_stack([col(8), col(9)]),
-        pinion_bearing_accel=np.column_stack([col(10), col(11)]),
-        gear_angular_accel=col(12), pinion_angular_accel=col(13), steady_torque=col(14),
-        torque_ripple=col(15), drive_torque=col(16),
-        mesh=np.column_stack([col(20 + k) for k in range(len(MESH_FIELDS))]),
-        weights=np.column_stack([w * 0.5, w * 0.25]), weights_time_ns=w * 100_000)
+    return tick_batch(col, i * 100_000, np.column_stack([w * 0.5, w * 0.25]), w * 100_000)
 
 
 def _timing(value: float) -> bytes:

@@ -36,6 +36,7 @@ from gear_whine_ros.topics import (
     TOPICS_BY_NAME,
     layout_label,
 )
+from tests.bag.synthetic_ticks import tick_batch
 
 TICKS = 2000
 SPLIT = 1300  # written as two batches, so a batch boundary falls inside a chunk
@@ -54,21 +55,9 @@ def make_batch(start: int, stop: int) -> TickBatch:
     # Weights every 10th tick, including each batch's last tick, plus pairs at one
     # time (tick 0, the bag's first, among them).
     w_idx = np.sort(np.concatenate([i[i % WEIGHT_EVERY == 9], np.repeat(i[i % 500 == 0], 2)]))
-    return TickBatch(
-        time_ns=t,
-        position=np.column_stack([col(k) for k in range(4)]),
-        velocity=np.column_stack([col(k) for k in range(4, 8)]),
-        gear_bearing_accel=np.column_stack([col(8), col(9)]),
-        pinion_bearing_accel=np.column_stack([col(10), col(11)]),
-        gear_angular_accel=col(12),
-        pinion_angular_accel=col(13),
-        steady_torque=col(14),
-        torque_ripple=col(15),
-        drive_torque=col(16),
-        mesh=np.column_stack([col(20 + k) for k in range(len(MESH_FIELDS))]),
-        weights=np.column_stack([w_idx * 0.5 + k for k in range(len(WEIGHT_FIELDS))]),
-        weights_time_ns=w_idx.astype(np.int64) * DT_NS,
-    )
+    return tick_batch(col, t,
+                      np.column_stack([w_idx * 0.5 + k for k in range(len(WEIGHT_FIELDS))]),
+                      w_idx.astype(np.int64) * DT_NS)
 
 
 FULL = make_batch(0, TICKS)
