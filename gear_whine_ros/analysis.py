@@ -16,6 +16,7 @@ from __future__ import annotations
 import itertools
 import math
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -174,6 +175,31 @@ def order_amplitudes(theta_gear: np.ndarray, x: np.ndarray, teeth_gear: int,
     stop = int(np.argmin(np.abs(theta_gear - end)))
     xs = x[:stop] - np.mean(x[:stop])
     return np.abs(_phasors(theta_gear[:stop], xs, teeth_gear, orders))
+
+
+def block_phasors(theta_gear: np.ndarray, teeth_gear: int, signals: Sequence[np.ndarray],
+                  orders: tuple[int, ...], block_periods: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
+    """Order phasors per block of `block_periods` whole mesh periods (by the encoder
+    angle; the last, partial block dropped), each block's mean removed:
+    (2 / N) sum (x_k - mean) exp(-j h phase_k). Returns the samples kept (a mask), their
+    block index, the samples per block and, per signal, its (blocks, orders) phasors."""
+    phase = teeth_gear * theta_gear
+    block = ((phase - phase[0]) // (2 * math.pi * block_periods)).astype(np.int64)
+    whole = block < block[-1]
+    block, phase = block[whole], phase[whole]
+    count = np.bincount(block).astype(float)
+    kept = [x[whole] for x in signals]
+    means = [np.bincount(block, x) / count for x in kept]
+    out = [np.empty((len(count), len(orders)), dtype=complex) for _ in signals]
+    for i, h in enumerate(orders):
+        carrier = np.exp(-1j * h * phase)
+        total = np.bincount(block, carrier.real) + 1j * np.bincount(block, carrier.imag)
+        for x, mean, phasors in zip(kept, means, out, strict=True):
+            sums = (np.bincount(block, x * carrier.real)
+                    + 1j * np.bincount(block, x * carrier.imag))
+            phasors[:, i] = 2.0 / count * (sums - mean * total)
+    return whole, block, count, out
 
 
 @dataclass(frozen=True)

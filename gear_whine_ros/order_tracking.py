@@ -24,7 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
-from gear_whine_ros.analysis import DB_REFERENCES, ORDERS, SIGNALS, BagData, save_figure
+from gear_whine_ros.analysis import (
+    DB_REFERENCES,
+    ORDERS,
+    SIGNALS,
+    BagData,
+    block_phasors,
+    save_figure,
+)
 from gear_whine_ros.errors import InputFileError
 
 BLOCK_PERIODS = 10  # mesh periods per block: 50 ms at 200 Hz, the speed moves 1 Hz in it
@@ -66,27 +73,15 @@ def is_non_stationary(d: BagData) -> bool:
 
 def order_track(d: BagData, block_periods: int = BLOCK_PERIODS) -> OrderTrack:
     """Each signal's order phasors per block of whole mesh periods (module docstring)."""
-    phase = d.teeth_gear * d.theta_gear
-    block = ((phase - phase[0]) // (2 * math.pi * block_periods)).astype(np.int64)
-    whole = block < block[-1]  # the last, partial block is dropped
+    labels = tuple(d.signals)
+    whole, block, count, phasors = block_phasors(d.theta_gear, d.teeth_gear,
+                                                 [d.signals[k] for k in labels], ORDERS,
+                                                 block_periods)
     if not np.any(whole):
         raise InputFileError(f"the bag holds less than {block_periods} mesh periods")
-    block, phase = block[whole], phase[whole]
-    count = np.bincount(block).astype(float)
     time = np.bincount(block, d.time[whole]) / count
     mesh = np.bincount(block, d.gear_speed[whole]) / count * d.teeth_gear / (2 * math.pi)
-    carriers = [np.exp(-1j * h * phase) for h in ORDERS]
-    phasors = {}
-    for label, signal in d.signals.items():
-        x = signal[whole]
-        mean = (np.bincount(block, x) / count)[block]
-        out = np.empty((len(count), len(ORDERS)), dtype=complex)
-        for i, c in enumerate(carriers):
-            y = (x - mean) * c
-            out[:, i] = 2.0 / count * (np.bincount(block, y.real)
-                                       + 1j * np.bincount(block, y.imag))
-        phasors[label] = out
-    return OrderTrack(time, mesh, phasors, d.teeth_gear)
+    return OrderTrack(time, mesh, dict(zip(labels, phasors, strict=True)), d.teeth_gear)
 
 
 @dataclass(frozen=True)

@@ -320,24 +320,11 @@ def residual_envelope(time: np.ndarray, theta_gear: np.ndarray, teeth_gear: int,
     Block times are the blocks' mean sample times [s]; the last, partial block is
     dropped. The mean is removed per block (a velocity error carries the speed).
     """
-    phase = teeth_gear * theta_gear
-    block = ((phase - phase[0]) // (2 * math.pi * BLOCK_PERIODS)).astype(np.int64)
-    whole = block < block[-1]
-    block, phase = block[whole], phase[whole]
-    count = np.bincount(block).astype(float)
+    whole, block, count, (d_h, e_h) = analysis.block_phasors(theta_gear, teeth_gear, (d, e),
+                                                             orders, BLOCK_PERIODS)
     times = np.bincount(block, time[whole]) / count
-    out = np.empty((len(count), len(orders)))
-    for i, h in enumerate(orders):
-        carrier = np.exp(-1j * h * phase)
-        total = np.bincount(block, carrier.real) + 1j * np.bincount(block, carrier.imag)
-        amps = []
-        for x in (d[whole], e[whole]):
-            mean = np.bincount(block, x) / count
-            sums = (np.bincount(block, x * carrier.real)
-                    + 1j * np.bincount(block, x * carrier.imag))
-            amps.append(np.abs(sums - mean * total))
-        with np.errstate(divide="ignore", invalid="ignore"):  # nothing at the order: nan
-            out[:, i] = 20 * np.log10(amps[1] / amps[0])
+    with np.errstate(divide="ignore", invalid="ignore"):  # nothing at the order: nan
+        out = 20 * np.log10(np.abs(e_h) / np.abs(d_h))
     return times, out
 
 
