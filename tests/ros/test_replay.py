@@ -114,11 +114,17 @@ def test_replay_delivers_every_message_once_in_order_on_time(rig_bag: Path,
         expected = [bag.data[i] for i in bag.indices(topic)]
         received = [data for name, data, _ in got if name == topic]
         assert _same(received, expected)  # every message, once, in order, byte for byte
-    arrival = np.array([t for _, _, t in got])
-    bag_duration = (bag.time_ns[bag.indices("/rig/encoder")[-1]] - bag.time_ns[0]) / 1e9
-    wall = arrival.max() - arrival.min()
-    print(f"replay: {len(got)} messages, wall {wall:.3f} s for {bag_duration / rate:.3f} s")
-    assert wall == pytest.approx(bag_duration / rate, rel=0.05)
+    # The pacing, over the second half of the encoder's messages: the first ones can
+    # arrive bunched while the listener's side of the DDS match completes (reliable
+    # delivery then hands over what was queued), which says nothing about the rate.
+    arrival = np.array([t for name, _, t in got if name == "/rig/encoder"])
+    stamps = bag.time_ns[bag.indices("/rig/encoder")] / 1e9
+    half = len(arrival) // 2
+    wall = arrival[-1] - arrival[half]
+    expected = (stamps[-1] - stamps[half]) / rate
+    print(f"replay: {len(got)} messages, the encoder's second half in {wall:.3f} s of wall "
+          f"time for {expected:.3f} s")
+    assert wall == pytest.approx(expected, rel=0.05)
 
 
 def test_replay_of_a_standard_rosbag2_mcap_file_with_remap_and_clock(tmp_path: Path) -> None:
