@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray, Int64
+from std_msgs.msg import Float64MultiArray
 
 from gear_whine_ros.command_gate import CommandGate
 from gear_whine_ros.errors import GraphError, InputFileError
@@ -67,11 +67,10 @@ from gear_whine_ros.ros.diagnostics import DiagnosticsPublisher
 from gear_whine_ros.ros.parameters import declare
 from gear_whine_ros.ros.plant_inputs import RIPPLE, STEADY, PlantInputs
 from gear_whine_ros.ros.plant_outputs import PlantOutputs
+from gear_whine_ros.ros.record_link import RecordLink
 from gear_whine_ros.ros.runtime import SPIN_STEP, qos, run_node
 from gear_whine_ros.simulate import run_ticks
 from gear_whine_ros.topics import (
-    RECORD_BLOCK,
-    RECORDER_PROGRESS,
     RIG_TIMING,
     SENSOR_BLOCK,
     STEADY_TORQUE,
@@ -80,6 +79,7 @@ from gear_whine_ros.transport import RecordJoiner, Transport, tick_stamp
 
 SETTLE = 0.5  # [s] after discovery, for the peers' side of the matching to complete
 FINAL_WAIT = 10.0  # [s] longest wait for the recorder to confirm the last tick
+RECORDER_POLL = 0.001  # [s] between looks at the recorder's progress while waiting on it
 LATENCY_RING = 4096  # blocks whose publish times are kept for the latency
 DRAIN_MAX = 64  # callbacks handled at most before a realtime block
 
@@ -105,8 +105,10 @@ class PlantNode(Node):
         self.block_ns = self.period_ns * self.block
         clock_every = max(1, round(self.rig.sensor_rate / self.options.clock_rate))
         self.options.check_recorder_window(self.block)
+        self.record_link = RecordLink(self)
         self.outputs = PlantOutputs(self, self.plant.period, self.block, clock_every,
-                                    self.transport.blocks, self.options.recorder_window)
+                                    self.transport.blocks, self.options.recorder_window,
+                                    self.record_link.publisher)
         self.timing_pub = self.create_publisher(Float64MultiArray, RIG_TIMING.relative,
                                                 qos(RIG_TIMING))
         # What the PID's preset answers before its first block (control.pid.preset).
@@ -121,14 +123,11 @@ class PlantNode(Node):
                                      round(self.options.command_max_age * 1e9), fade_periods)
         self.stats = TimingStats(self.plant.period * self.block)
         self.published_at = [math.nan] * LATENCY_RING
-        self.progress = -1
         self.invalid: dict[str, int] = {}
         self.callbacks = 0
         self.realtime = self.options.mode == "realtime"
         self.inputs = PlantInputs(self, self.transport.blocks, self.on_command,
                                   self.on_invalid)
-        self.create_subscription(Int64, RECORDER_PROGRESS.relative, self.on_progress,
-                                 qos(RECORDER_PROGRESS))
         rate = self.options.monitor_rate
         self.monitor_every = (0 if rate == 0 else
                               max(1, round(self.rig.sensor_rate / rate / self.block)))
@@ -159,10 +158,6 @@ class PlantNode(Node):
         if self.invalid[topic] == 1:
             self.get_logger().warning(f"{topic}: a malformed command ignored ({why}; "
                                       "reported once)")
-
-    def on_progress(self, msg: Int64) -> None:
-        self.callbacks += 1
-        self.progress = max(self.progress, int(msg.data))
 
     def drain(self, spin) -> None:
         """Handle the callbacks that are ready now (spin_once handles one per call)."""
@@ -246,7 +241,7 @@ class PlantNode(Node):
             self.ticks = self.plant.ticks
             self.answers(spin, stopped, stamp)
             command = self.motor_command(self.gate.held, self.gate.gain, self.gate.fading)
-            if self.options.recorder and stamp - self.progress > window:
+            if self.options.recorder and stamp - self.record_link.progress > window:
                 self.wait_for_recorder(spin, stopped, stamp - window)
         # The last block's record, with what the last commands apply from its end on.
         self.outputs.record(self.joiner.close(self.plant.applied_now(command)))
@@ -272,7 +267,7 @@ class PlantNode(Node):
             self.outputs.torque(stamp, applied)
             self.outputs.gather(k * self.plant.period, row, steady, ripple, applied)
             self.ticks = k
-            if self.options.recorder and stamp - self.progress > window:
+            if self.options.recorder and stamp - self.record_link.progress > window:
                 self.wait_for_recorder(spin, stopped, stamp - window)
 
     def load_for_next_call(self) -> None:
@@ -409,8 +404,11 @@ class PlantNode(Node):
         self.timing_pub.publish(messages.labelled_array(tuple(window), list(window.values())))
 
     # ---------------------------------------------------------------- waiting
-    def wait(self, spin, stopped, done: Callable[[], bool], timeout: float) -> bool:
-        """Spin until done() or the timeout [s] (wall clock) or a stop; True if done."""
+    def wait(self, spin, stopped, done: Callable[[], bool], timeout: float,
+             step: float = SPIN_STEP) -> bool:
+        """Spin until done() or the timeout [s] (wall clock) or a stop; True if done.
+        `step` [s]: the longest spin between checks (what done() polls comes without
+        waking the spin)."""
         if done():
             return True
         deadline = time.monotonic() + timeout
@@ -419,7 +417,7 @@ class PlantNode(Node):
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 return done()
-            spin(min(remaining, SPIN_STEP))
+            spin(min(remaining, step))
             if done():
                 return True
         return False
@@ -427,9 +425,11 @@ class PlantNode(Node):
     def wait_for_recorder(self, spin, stopped, needed: int) -> None:
         """Back-pressure: wait until the recorder holds the tick at `needed` [ns]."""
         timeout = self.options.command_timeout
-        if not self.wait(spin, stopped, lambda: self.progress >= needed, timeout) and \
+        if not self.wait(spin, stopped, lambda: self.record_link.latest() >= needed, timeout,
+                         step=RECORDER_POLL) and \
                 not stopped():
-            raise GraphError(f"recorder_node holds ticks up to {self.progress / 1e9:.4f} s "
+            held = self.record_link.progress / 1e9
+            raise GraphError(f"recorder_node holds ticks up to {held:.4f} s "
                              f"only, {timeout:g} s after the tick at {needed / 1e9:.4f} s: "
                              "it is not keeping up or has stopped")
 
@@ -441,8 +441,7 @@ class PlantNode(Node):
         if self.options.fxlms and not any(self.count_publishers(spec.relative)
                                           for spec in self.inputs.ripple_specs):
             missing.append(f"fxlms_node (nobody publishes {' or '.join(ripple_topics)})")
-        if self.options.recorder and (self.count_publishers(RECORDER_PROGRESS.relative) == 0
-                                      or self.count_subscribers(RECORD_BLOCK.relative) == 0):
+        if self.options.recorder and not self.record_link.connected():
             missing.append("recorder_node (start it, or set recorder:=false)")
         # The controllers' input: the sensor blocks (of one sample with samples).
         readers = 1 + int(self.options.fxlms)
@@ -479,9 +478,10 @@ class PlantNode(Node):
     def finish(self, spin) -> None:
         if self.options.recorder and self.ticks:
             last = self.stamp(self.ticks)
-            if not self.wait(spin, lambda: False, lambda: self.progress >= last, FINAL_WAIT):
+            if not self.wait(spin, lambda: False, lambda: self.record_link.latest() >= last,
+                             FINAL_WAIT, step=RECORDER_POLL):
                 self.get_logger().warning(f"recorder_node confirmed ticks up to "
-                                          f"{max(self.progress, 0) / 1e9:.4f} s of "
+                                          f"{max(self.record_link.progress, 0) / 1e9:.4f} s of "
                                           f"{last / 1e9:.4f} s")
         summary = self.summary()
         print(f"plant_node: {summary['mode']}, {self.ticks} ticks = "
@@ -515,6 +515,8 @@ class PlantNode(Node):
     def destroy_node(self) -> None:
         if hasattr(self, "diagnostics"):  # a constructor that failed has none
             self.diagnostics.destroy()
+        if hasattr(self, "record_link"):
+            self.record_link.destroy()
         super().destroy_node()
 
 

@@ -20,6 +20,7 @@ import time
 
 import numpy as np
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
@@ -29,7 +30,6 @@ from gear_whine_ros.ros.runtime import qos
 from gear_whine_ros.ros.wire import SENSOR_TOPICS, TickWire
 from gear_whine_ros.topics import (
     DRIVE_TORQUE,
-    RECORD_BLOCK,
     SENSOR_BLOCK,
     TOPICS_BY_NAME,
     TORQUE_RIPPLE,
@@ -48,8 +48,9 @@ class PlantOutputs:
     """The plant's publishers; stamps in ns, times in s of simulation time."""
 
     def __init__(self, node: Node, period: float, block_size: int, clock_every: int,
-                 blocks: bool, window: int) -> None:
-        """`block_size`: ticks per control block; `window`: the recorder window [ticks]."""
+                 blocks: bool, window: int, record_pub: Publisher) -> None:
+        """`block_size`: ticks per control block; `window`: the recorder window [ticks];
+        `record_pub`: /rig/record_block's publisher (ros.record_link)."""
         self.period = period
         self.block_size = block_size
         self.clock_every = clock_every
@@ -62,8 +63,7 @@ class PlantOutputs:
             qos(TOPICS_BY_NAME[name])) for name in self.per_sample}
         self.block_pub = node.create_publisher(Float64MultiArray, SENSOR_BLOCK.relative,
                                                qos(SENSOR_BLOCK))
-        self.record_pub = node.create_publisher(Float64MultiArray, RECORD_BLOCK.relative,
-                                                qos(RECORD_BLOCK))
+        self.record_pub = record_pub
         self.clock_pub = node.create_publisher(Clock, "/clock", 10)
         self.watched: list[str] = []
         self.counted_at = -float("inf")

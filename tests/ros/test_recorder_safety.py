@@ -26,6 +26,7 @@ from gear_whine_ros.bag.mcap_reader import read_mcap
 from gear_whine_ros.bag.repair import repair
 from gear_whine_ros.bag.rig_bag import read_rig_bag
 from gear_whine_ros.errors import InputFileError
+from gear_whine_ros.recorder_node import QUIET
 from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.runtime import qos
 from gear_whine_ros.topics import (
@@ -148,8 +149,9 @@ def test_sigkill_then_repair_recovers_every_closed_chunk(context, started,
     rec = _start_recorder(out)
     started.append(rec)
     sent = _publish(context, 3000)
-    time.sleep(3 * CHUNK_PERIOD)  # the recorder closes a chunk in this time
-    killed_at = time.monotonic()
+    # The recorder writes every tick once its input has been quiet for QUIET, and closes
+    # the chunk within a chunk period after: the whole stream is in closed chunks then.
+    time.sleep(QUIET + 5 * CHUNK_PERIOD)
     stop(rec, signal.SIGKILL, TIMEOUT)
     with pytest.raises(InputFileError, match="repair"):
         read_bag(out)  # unfinished: refused with the way out, not a traceback
@@ -164,10 +166,7 @@ def test_sigkill_then_repair_recovers_every_closed_chunk(context, started,
     ticks = {spec.name for spec in TICK_TOPICS}
     tick_messages = sum(salvage.channels[cid].topic in ticks for cid in salvage.channel_ids)
     assert len(stamps) * len(TICK_TOPICS) == tick_messages
-    # All sent more than a chunk period (plus margin) before the kill are in closed chunks.
-    early = sum(1 for t in sent if t < killed_at - 2 * CHUNK_PERIOD - 0.3)
-    assert len(stamps) >= early
-    assert stamps == [k * PERIOD_NS for k in range(1, len(stamps) + 1)]  # a gapless prefix
+    assert stamps == [k * PERIOD_NS for k in range(1, len(sent) + 1)]  # every tick sent
     assert (out / "bag.mcap.orig").exists()  # the original is kept
 
 
