@@ -27,7 +27,7 @@ setup(
     python_requires=">=3.10",
     entry_points={
         "console_scripts": [
-            "gear-whine = gear_whine_ros.cli:main",
+            "gear-whine = gear_whine_ros.cli.main:main",
             "plant_node = gear_whine_ros.plant_node:main",
             "pid_node = gear_whine_ros.pid_node:main",
             "fxlms_node = gear_whine_ros.fxlms_node:main",

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from gear_whine_ros.bag.rig_bag import RigBagWriter, TickBatch, read_rig_bag
-from gear_whine_ros.topics import MESH_FIELDS
+from gear_whine_ros.contract.topics import MESH_FIELDS
 
 WEIGHT_FIELDS = tuple(f"w{k}" for k in range(6))
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from gear_whine_ros.can_loop import run_can_loop
+from gear_whine_ros.studies.can_loop import run_can_loop
 
 ROWS = (
     ("ideal motor", dict(sink=None)),

@@ -29,9 +29,9 @@ from importlib import metadata
 from pathlib import Path
 
 from gear_whine_ros.bag.rig_bag import read_rig_bag
-from gear_whine_ros.errors import GearWhineError
-from gear_whine_ros.rig_launcher import RigRun, run_rig
-from gear_whine_ros.rig_report import completeness
+from gear_whine_ros.core.errors import GearWhineError
+from gear_whine_ros.graph.rig_launcher import RigRun, run_rig
+from gear_whine_ros.studies.rig_report import completeness
 
 DOMAINS = iter(range(190, 233))  # a fresh ROS domain per run: a graph that just ended
 #                                  stays in its domain's discovery for a while

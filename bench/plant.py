@@ -81,8 +81,8 @@ def kernel_rtf(time_step: float | None, seconds: float, repeat: int) -> float:
 # -- (c) the offline runner (plant + PID, one Python step per tick) ----------------------
 def runner_rtf(seconds: float, repeat: int, bag: bool) -> tuple[float, float]:
     """Best result.real_time_factor, and the best end-to-end RTF of the whole call."""
+    from gear_whine_ros.offline.simulate import simulate
     from gear_whine_ros.physics.parameters import RigParameters
-    from gear_whine_ros.simulate import simulate
 
     params = RigParameters()
     simulate(params, duration=0.01, progress=False)  # warm-up (compiled code loaded)

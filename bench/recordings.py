@@ -31,8 +31,8 @@ DOMAIN = 191
 def _rig_messages(tmp: Path) -> list[tuple[str, str, bytes]]:
     """One tick of every per-tick topic: (topic, type, serialized bytes)."""
     from gear_whine_ros.bag.bag_reader import read_bag
+    from gear_whine_ros.offline.simulate import simulate
     from gear_whine_ros.physics.parameters import RigParameters
-    from gear_whine_ros.simulate import simulate
 
     simulate(RigParameters(), 0.01, out=tmp / "source", progress=False)
     bag = read_bag(tmp / "source")
@@ -46,9 +46,9 @@ def recorder(seconds: float, rates: list[float]) -> None:
     import rclpy
 
     from gear_whine_ros.bag.bag_reader import read_bag
+    from gear_whine_ros.contract.topics import TOPICS_BY_NAME
     from gear_whine_ros.ros.messages import import_message_class
     from gear_whine_ros.ros.runtime import qos
-    from gear_whine_ros.topics import TOPICS_BY_NAME
 
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
@@ -99,8 +99,8 @@ def recorder(seconds: float, rates: list[float]) -> None:
 
 
 def analyze(seconds: float) -> None:
+    from gear_whine_ros.offline.simulate import simulate
     from gear_whine_ros.physics.parameters import RigParameters
-    from gear_whine_ros.simulate import simulate
 
     with tempfile.TemporaryDirectory() as tmp_name:
         bag = Path(tmp_name) / "bag"
@@ -112,8 +112,7 @@ def analyze(seconds: float) -> None:
         wall = time.perf_counter() - start
         if run.returncode:
             raise SystemExit(run.stderr)
-        from gear_whine_ros import analysis
-
+        from gear_whine_ros.studies import analysis
         t0 = time.perf_counter()
         data = analysis.load(bag)
         t1 = time.perf_counter()

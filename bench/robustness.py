@@ -16,15 +16,15 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from gear_whine_ros.contract.error_signals import CONTROLLERS
 from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.secondary_path import load_secondary_path
-from gear_whine_ros.error_signals import CONTROLLERS
+from gear_whine_ros.core.resources import secondary_path_file
+from gear_whine_ros.offline.simulate import Control, simulate
 from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.resources import secondary_path_file
-from gear_whine_ros.robustness import Rig, load_preset, run_robustness
-from gear_whine_ros.robustness_report import write
-from gear_whine_ros.simulate import Control, simulate
-from gear_whine_ros.transport import Transport
+from gear_whine_ros.rig.transport import Transport
+from gear_whine_ros.studies.robustness import Rig, load_preset, run_robustness
+from gear_whine_ros.studies.robustness_report import write
 
 DURATION = 5.0
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gear_whine_ros.sweep import DURATION, grid, run_sweep
+from gear_whine_ros.studies.sweep import DURATION, grid, run_sweep
 
 MESH = (120.0, 160.0, 200.0, 240.0, 280.0)
 LOADS = (10.0, 20.0, 30.0)

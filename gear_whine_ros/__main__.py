@@ -2,6 +2,6 @@
 
 import sys
 
-from gear_whine_ros.cli import main
+from gear_whine_ros.cli.main import main
 
 sys.exit(main())

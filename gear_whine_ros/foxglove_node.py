@@ -25,11 +25,11 @@ import time
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from gear_whine_ros.foxglove_bridge import FoxgloveBridge, FoxgloveOptions
+from gear_whine_ros.contract.topics import LIVE_TOPICS
+from gear_whine_ros.rig.foxglove_bridge import FoxgloveBridge, FoxgloveOptions
 from gear_whine_ros.ros.parameters import declare
 from gear_whine_ros.ros.runtime import SPIN_STEP, run_node
 from gear_whine_ros.ros.taps import Taps
-from gear_whine_ros.topics import LIVE_TOPICS
 
 # Newest message only, no resends: the view samples, it never holds the rig back.
 LIVE_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,

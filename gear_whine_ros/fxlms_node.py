@@ -48,33 +48,25 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from gear_whine_ros.closed_loop import ERROR_COLUMNS
-from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
-from gear_whine_ros.control.observer import Observer
-from gear_whine_ros.control.secondary_path import command_path_mismatch, load_secondary_path
-from gear_whine_ros.drive.drive_options import DriveOptions
-from gear_whine_ros.drive.lifecycle import ACTIVE, INACTIVE, UNCONFIGURED
-from gear_whine_ros.error_signals import SIGNALS
-from gear_whine_ros.errors import GearWhineError, ParameterError
-from gear_whine_ros.health import ControllerState, Health, drive_health, fxlms_health
-from gear_whine_ros.physics.motor import HarmonicRipple
-from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.resources import secondary_path_file
-from gear_whine_ros.ros import messages
-from gear_whine_ros.ros.block_wire import BlockWire
-from gear_whine_ros.ros.diagnostics import DiagnosticsPublisher
-from gear_whine_ros.ros.messages import message_class
-from gear_whine_ros.ros.parameters import declare, declare_value
-from gear_whine_ros.ros.runtime import qos, run_node
-from gear_whine_ros.ros.torque_sinks import CanDriveSink, TopicSink, TorqueSink, make_sink
-from gear_whine_ros.ros.wire import MessageReader
-from gear_whine_ros.topics import (
+from gear_whine_ros.contract.error_signals import SIGNALS
+from gear_whine_ros.contract.topics import (
     ENCODER,
     FXLMS_COEFFICIENTS,
     FXLMS_WEIGHTS,
     SENSOR_BLOCK,
 )
-from gear_whine_ros.transport import (
+from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
+from gear_whine_ros.control.observer import Observer
+from gear_whine_ros.control.secondary_path import command_path_mismatch, load_secondary_path
+from gear_whine_ros.core.errors import GearWhineError, ParameterError
+from gear_whine_ros.core.resources import secondary_path_file
+from gear_whine_ros.drive.drive_options import DriveOptions
+from gear_whine_ros.drive.lifecycle import ACTIVE, INACTIVE, UNCONFIGURED
+from gear_whine_ros.offline.closed_loop import ERROR_COLUMNS
+from gear_whine_ros.physics.motor import HarmonicRipple
+from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.rig.health import ControllerState, Health, drive_health, fxlms_health
+from gear_whine_ros.rig.transport import (
     COEFFICIENT_COLUMNS,
     ORDER_ROWS,
     SAMPLE_ROWS,
@@ -84,6 +76,14 @@ from gear_whine_ros.transport import (
     tick_stamp,
     weights_due,
 )
+from gear_whine_ros.ros import messages
+from gear_whine_ros.ros.block_wire import BlockWire
+from gear_whine_ros.ros.diagnostics import DiagnosticsPublisher
+from gear_whine_ros.ros.messages import message_class
+from gear_whine_ros.ros.parameters import declare, declare_value
+from gear_whine_ros.ros.runtime import qos, run_node
+from gear_whine_ros.ros.torque_sinks import CanDriveSink, TopicSink, TorqueSink, make_sink
+from gear_whine_ros.ros.wire import MessageReader
 
 # Where the encoder's gear angle and speed are in a sensor block's rows.
 GEAR_ANGLE = SENSOR_COLUMNS.index("position_gear")

@@ -22,15 +22,15 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
+from gear_whine_ros.contract.topics import SENSOR_BLOCK, STEADY_TORQUE
 from gear_whine_ros.control.pid import PidGains, PidSpeedController, check_loop_rate
 from gear_whine_ros.physics.geometry import gear_geometry
 from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.rig.transport import SAMPLE_ROWS, SENSOR_COLUMNS, Transport, stamp_ns
 from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.parameters import declare
 from gear_whine_ros.ros.runtime import qos, run_node
 from gear_whine_ros.ros.wire import TickWire
-from gear_whine_ros.topics import SENSOR_BLOCK, STEADY_TORQUE
-from gear_whine_ros.transport import SAMPLE_ROWS, SENSOR_COLUMNS, Transport, stamp_ns
 
 DRIVE_SPEED = SENSOR_COLUMNS.index("velocity_drive")  # the drive shaft's (paper Fig. 5)
 

@@ -46,22 +46,29 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from gear_whine_ros.command_gate import CommandGate
-from gear_whine_ros.errors import GraphError, InputFileError
-from gear_whine_ros.health import Health, commands_health, timing_health
+from gear_whine_ros.contract.topics import (
+    RIG_TIMING,
+    SENSOR_BLOCK,
+    STEADY_TORQUE,
+)
+from gear_whine_ros.core.errors import GraphError, InputFileError
+from gear_whine_ros.offline.simulate import run_ticks
 from gear_whine_ros.physics.inverter import InverterParameters
 from gear_whine_ros.physics.motor import HarmonicRipple, HeldRipple, MotorCommand
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import Plant
 from gear_whine_ros.physics.sensors import SensorParameters
-from gear_whine_ros.plant_options import PlantOptions
-from gear_whine_ros.realtime import (
+from gear_whine_ros.rig.command_gate import CommandGate
+from gear_whine_ros.rig.health import Health, commands_health, timing_health
+from gear_whine_ros.rig.plant_options import PlantOptions
+from gear_whine_ros.rig.realtime import (
     LatestCommands,
     TimingStats,
     format_timing,
     no_garbage_collection,
     realtime_process,
 )
+from gear_whine_ros.rig.transport import RecordJoiner, Transport, tick_stamp
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.diagnostics import DiagnosticsPublisher
 from gear_whine_ros.ros.parameters import declare
@@ -69,13 +76,6 @@ from gear_whine_ros.ros.plant_inputs import RIPPLE, STEADY, PlantInputs
 from gear_whine_ros.ros.plant_outputs import PlantOutputs
 from gear_whine_ros.ros.record_link import RecordLink
 from gear_whine_ros.ros.runtime import SPIN_STEP, qos, run_node
-from gear_whine_ros.simulate import run_ticks
-from gear_whine_ros.topics import (
-    RIG_TIMING,
-    SENSOR_BLOCK,
-    STEADY_TORQUE,
-)
-from gear_whine_ros.transport import RecordJoiner, Transport, tick_stamp
 
 SETTLE = 0.5  # [s] after discovery, for the peers' side of the matching to complete
 FINAL_WAIT = 10.0  # [s] longest wait for the recorder to confirm the last tick

@@ -40,18 +40,7 @@ from std_msgs.msg import Int64
 
 from gear_whine_ros.bag.rig_bag import RigBagWriter
 from gear_whine_ros.bag.tick_assembly import TickAssembler, record_stamps, ticks_batch
-from gear_whine_ros.control.fxlms import weight_fields
-from gear_whine_ros.errors import InputFileError, ParameterError
-from gear_whine_ros.health import Health, recording_health
-from gear_whine_ros.physics import kernel as kn
-from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.ros import messages
-from gear_whine_ros.ros.block_wire import BlockWire
-from gear_whine_ros.ros.diagnostics import DiagnosticsPublisher
-from gear_whine_ros.ros.parameters import declare, declare_value
-from gear_whine_ros.ros.runtime import qos, run_node
-from gear_whine_ros.ros.taps import Taps
-from gear_whine_ros.topics import (
+from gear_whine_ros.contract.topics import (
     DIAGNOSTICS,
     FXLMS_COEFFICIENTS,
     RECORD_BLOCK,
@@ -59,7 +48,12 @@ from gear_whine_ros.topics import (
     RIG_TIMING,
     RIPPLE_COEFFICIENTS,
 )
-from gear_whine_ros.transport import (
+from gear_whine_ros.control.fxlms import weight_fields
+from gear_whine_ros.core.errors import InputFileError, ParameterError
+from gear_whine_ros.physics import kernel as kn
+from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.rig.health import Health, recording_health
+from gear_whine_ros.rig.transport import (
     COEFFICIENT_COLUMNS,
     ORDER_ROWS,
     RECORD_COLUMNS,
@@ -69,6 +63,12 @@ from gear_whine_ros.transport import (
     stamp_ns,
     weights_due,
 )
+from gear_whine_ros.ros import messages
+from gear_whine_ros.ros.block_wire import BlockWire
+from gear_whine_ros.ros.diagnostics import DiagnosticsPublisher
+from gear_whine_ros.ros.parameters import declare, declare_value
+from gear_whine_ros.ros.runtime import qos, run_node
+from gear_whine_ros.ros.taps import Taps
 
 COEFFICIENTS = (RIPPLE_COEFFICIENTS.name, FXLMS_COEFFICIENTS.name)
 AS_THEY_COME = {spec.name: spec for spec in (RIG_TIMING, DIAGNOSTICS)}  # recorded unchanged

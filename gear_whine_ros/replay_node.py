@@ -28,8 +28,8 @@ from rclpy.validate_full_topic_name import validate_full_topic_name
 from rosgraph_msgs.msg import Clock
 
 from gear_whine_ros.bag.bag_reader import read_bag
-from gear_whine_ros.errors import ParameterError
-from gear_whine_ros.replay_plan import ReplayOptions, plan
+from gear_whine_ros.core.errors import ParameterError
+from gear_whine_ros.rig.replay_plan import ReplayOptions, plan
 from gear_whine_ros.ros.messages import import_message_class, stamp
 from gear_whine_ros.ros.parameters import declare_value
 from gear_whine_ros.ros.runtime import run_node

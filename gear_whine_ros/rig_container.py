@@ -16,8 +16,8 @@ from __future__ import annotations
 import importlib
 import sys
 
-from gear_whine_ros.errors import ParameterError
-from gear_whine_ros.graph import ALL_NODES
+from gear_whine_ros.core.errors import ParameterError
+from gear_whine_ros.graph.plan import ALL_NODES
 from gear_whine_ros.ros.runtime import EXIT_USAGE, run_nodes
 
 # The node classes each node module defines.

@@ -1,7 +1,7 @@
 """ros2 launch gear_whine_ros rig.launch.py controller:=B duration:=2.0 out:=/tmp/rig_b
 
 The graph `gear-whine rig` starts, for a full ROS 2 install: the same processes and
-parameter files (gear_whine_ros.graph), each node its own process, or with
+parameter files (gear_whine_ros.graph.plan), each node its own process, or with
 compose:=true the plant and its controllers in one (rig_container).
 """
 
@@ -14,8 +14,8 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from gear_whine_ros.config import qualified_name
-from gear_whine_ros.graph import (
+from gear_whine_ros.core.config import qualified_name
+from gear_whine_ros.graph.plan import (
     CLOCK_REMAP,
     FOXGLOVE,
     FXLMS,

@@ -5,7 +5,7 @@ and built once per module with the colcon of this virtual environment. The check
 resolve the executable the way ``ros2 run gear_whine_ros gear-whine`` does (ament index
 -> ``<prefix>/lib/<package>/<executable>``) and run it with the environment
 ``. install/setup.sh`` gives, since the ``ros2`` command itself is not installable here
-(see docs/platform.md, "colcon and `ros2 run` layout").
+(see docs/graph.md, "ROS 2 package layout").
 """
 
 from __future__ import annotations
@@ -22,6 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+
+from tests.support import ROS_DOMAINS
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "gear_whine_ros"
@@ -278,7 +280,7 @@ def test_node_executables_installed_and_run(ws: Workspace) -> None:
 # -- the nodes: ros2 run gear_whine_ros <node> ---------------------------------------------
 NODE_EXECUTABLES = ("recorder_node", "pid_node", "fxlms_node", "plant_node")  # start order
 TOOL_EXECUTABLES = ("replay_node", "foxglove_node", "rig_container")  # beside the nodes
-GRAPH_DOMAIN = 173
+GRAPH_DOMAIN = ROS_DOMAINS.new()
 
 
 def test_node_executables_resolve_through_the_ament_index(ws: Workspace) -> None:

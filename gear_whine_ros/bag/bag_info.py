@@ -6,7 +6,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from gear_whine_ros.bag.bag_reader import Bag, read_bag
-from gear_whine_ros.errors import InputFileError
+from gear_whine_ros.core.errors import InputFileError
 
 
 def _size(n: int) -> str:

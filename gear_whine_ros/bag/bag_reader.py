@@ -17,7 +17,7 @@ import numpy as np
 import yaml
 
 from gear_whine_ros.bag.mcap_reader import McapFile, read_mcap
-from gear_whine_ros.errors import InputFileError
+from gear_whine_ros.core.errors import InputFileError
 
 METADATA = "metadata.yaml"
 # libyaml's loader where PyYAML has it: the pure-Python one takes ~70 ms for a rig bag's

@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from gear_whine_ros.bag.definitions import Channel, Copy, Schema, conflicting, settle
-from gear_whine_ros.errors import InputFileError
+from gear_whine_ros.core.errors import InputFileError
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6

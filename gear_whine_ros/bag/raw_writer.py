@@ -26,7 +26,7 @@ from gear_whine_ros.bag.rig_bag import (
     open_bag,
     rosbags_qos,
 )
-from gear_whine_ros.topics import TopicSpec
+from gear_whine_ros.contract.topics import TopicSpec
 
 FLUSH_MESSAGES = 4096  # records buffered before they go to the MCAP chunk
 

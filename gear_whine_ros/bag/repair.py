@@ -40,7 +40,7 @@ from gear_whine_ros.bag.bag_reader import (
     natural_order,
 )
 from gear_whine_ros.bag.mcap_reader import MAGIC, Channel, McapFile, Schema, read_mcap
-from gear_whine_ros.errors import InputFileError
+from gear_whine_ros.core.errors import InputFileError
 
 LIBRARY = f"gear_whine_ros {__version__} bag repair"  # the header of a file rebuilt
 

@@ -55,8 +55,7 @@ from gear_whine_ros import __version__
 from gear_whine_ros.bag import rosbag2_metadata
 from gear_whine_ros.bag.bag_reader import read_bag
 from gear_whine_ros.bag.mcap_reader import MESSAGE_HEADER
-from gear_whine_ros.errors import InputFileError
-from gear_whine_ros.topics import (
+from gear_whine_ros.contract.topics import (
     DRIVE_TORQUE,
     ENCODER,
     FXLMS_WEIGHTS,
@@ -75,6 +74,7 @@ from gear_whine_ros.topics import (
     layout_label,
     parse_layout_label,
 )
+from gear_whine_ros.core.errors import InputFileError
 
 # The five message types used here are identical (definition and RIHS01 hash) in
 # Humble, Jazzy and Kilted, so either store describes bags of all three.

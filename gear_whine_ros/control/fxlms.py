@@ -46,10 +46,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gear_whine_ros.contract.error_signals import NAMES
 from gear_whine_ros.control.secondary_path import SecondaryPath
-from gear_whine_ros.error_signals import NAMES
-from gear_whine_ros.errors import InputFileError, ParameterError
-from gear_whine_ros.jit import kernel_jit
+from gear_whine_ros.core.errors import InputFileError, ParameterError
+from gear_whine_ros.core.jit import kernel_jit
 from gear_whine_ros.physics.motor import MAX_ORDER, HarmonicRipple
 
 # The error signals (their contract: error_signals.py).

@@ -38,8 +38,8 @@ from gear_whine_ros.control.fxlms import (
     fxlms_update,
     output_gain,
 )
-from gear_whine_ros.errors import ParameterError
-from gear_whine_ros.jit import kernel_jit
+from gear_whine_ros.core.errors import ParameterError
+from gear_whine_ros.core.jit import kernel_jit
 
 
 @kernel_jit

@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from gear_whine_ros.errors import ParameterError
-from gear_whine_ros.jit import kernel_jit
+from gear_whine_ros.core.errors import ParameterError
+from gear_whine_ros.core.jit import kernel_jit
 
 # Coefficient and state vectors of the compiled update (one implementation serves the
 # Python class, used by the nodes, and the compiled closed loop of the offline runner).

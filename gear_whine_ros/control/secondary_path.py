@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gear_whine_ros.errors import InputFileError, read_text_file
+from gear_whine_ros.core.errors import InputFileError, read_text_file
 
 REQUIRED_COLUMNS = ("frequency_hz", "real", "imag")
 

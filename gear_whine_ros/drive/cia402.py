@@ -49,6 +49,7 @@ import time
 import can
 import canopen
 
+from gear_whine_ros.core.errors import ParameterError
 from gear_whine_ros.drive import ds402_states as ds402
 from gear_whine_ros.drive.bus_load import drive_traffic
 from gear_whine_ros.drive.canopen_heartbeat import (
@@ -86,7 +87,6 @@ from gear_whine_ros.drive.lifecycle import (
     SinkLifecycle,
 )
 from gear_whine_ros.drive.ripple_guard import RippleGuard
-from gear_whine_ros.errors import ParameterError
 
 DISABLE_VOLTAGE, SHUTDOWN, SWITCH_ON, ENABLE_OPERATION = 0x00, 0x06, 0x07, 0x0F
 DISABLE_OPERATION = SWITCH_ON  # 0x07 from OPERATION ENABLED: transition 5

@@ -13,8 +13,8 @@ import struct
 
 import canopen
 
-from gear_whine_ros.errors import InputFileError, ParameterError
-from gear_whine_ros.resources import config_dir
+from gear_whine_ros.core.errors import InputFileError, ParameterError
+from gear_whine_ros.core.resources import config_dir
 
 EDS = config_dir() / "can" / "cia402_torque_drive.eds"
 NODE_IDS = range(1, 128)  # CANopen node ids

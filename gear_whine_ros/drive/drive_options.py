@@ -18,10 +18,10 @@ from pathlib import Path
 
 import can
 
+from gear_whine_ros.core.errors import ParameterError
+from gear_whine_ros.core.options import check, spec
 from gear_whine_ros.drive.bus_load import MAX_LOAD, bus_load, drive_traffic
 from gear_whine_ros.drive.ripple_guard import GuardConfig
-from gear_whine_ros.errors import ParameterError
-from gear_whine_ros.options import check, spec
 
 SINKS = ("topic", "odrive", "cia402")
 

@@ -26,10 +26,10 @@ import math
 import time
 from dataclasses import dataclass
 
+from gear_whine_ros.core.errors import GearWhineError
 from gear_whine_ros.drive.bus_load import Traffic, bus_load
 from gear_whine_ros.drive.drive_command import DriveCommand
 from gear_whine_ros.drive.ripple_guard import RippleGuard
-from gear_whine_ros.errors import GearWhineError
 from gear_whine_ros.physics.motor import HarmonicRipple
 
 UNCONFIGURED, INACTIVE, ACTIVE = "unconfigured", "inactive", "active"

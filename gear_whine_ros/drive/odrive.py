@@ -27,6 +27,8 @@ from pathlib import Path
 import can
 import cantools
 
+from gear_whine_ros.core.errors import InputFileError, ParameterError
+from gear_whine_ros.core.resources import config_dir
 from gear_whine_ros.drive.bus_load import drive_traffic
 from gear_whine_ros.drive.drive_options import check_interface
 from gear_whine_ros.drive.lifecycle import (
@@ -38,8 +40,6 @@ from gear_whine_ros.drive.lifecycle import (
     SinkLifecycle,
 )
 from gear_whine_ros.drive.ripple_guard import RippleGuard
-from gear_whine_ros.errors import InputFileError, ParameterError
-from gear_whine_ros.resources import config_dir
 
 DBC = config_dir() / "can" / "odrive_cansimple.dbc"  # in the checkout, or share/ installed
 NODE_IDS = range(0, 64)  # 6 bits of the CAN id

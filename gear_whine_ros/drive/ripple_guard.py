@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.core.errors import ParameterError
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 
-from gear_whine_ros.jit import kernel_inline, kernel_jit
+from gear_whine_ros.core.jit import kernel_inline, kernel_jit
 
 # Xu et al. (2007) regression coefficients b1..b9 (docs/model.md, Sliding friction).
 B1 = -8.916465

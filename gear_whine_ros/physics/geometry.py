@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.core.errors import ParameterError
 from gear_whine_ros.physics.parameters import RigParameters
 
 DOUBLE_CONTACT = 0

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gear_whine_ros.options import check, spec
+from gear_whine_ros.core.options import check, spec
 
 # Coefficients of kernel.motor_torque.
 M_ON, M_DECAY, M_MEAN, M_DELAY, M_LIMIT, M_QUANTUM = range(6)

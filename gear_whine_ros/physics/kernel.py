@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from gear_whine_ros.jit import kernel_inline, kernel_jit
+from gear_whine_ros.core.jit import kernel_inline, kernel_jit
 from gear_whine_ros.physics import inverter as inv
 from gear_whine_ros.physics.friction import contact_friction
 from gear_whine_ros.physics.load_sharing import zone_shares

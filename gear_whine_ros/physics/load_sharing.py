@@ -14,7 +14,7 @@ every evaluation; both also work on plain Python floats.
 
 from __future__ import annotations
 
-from gear_whine_ros.jit import kernel_inline, kernel_jit
+from gear_whine_ros.core.jit import kernel_inline, kernel_jit
 
 
 @kernel_jit

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from gear_whine_ros.errors import InputFileError, read_text_file
+from gear_whine_ros.core.errors import InputFileError, read_text_file
 from gear_whine_ros.physics.geometry import GearGeometry
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.tooth_stiffness import pair_stiffness

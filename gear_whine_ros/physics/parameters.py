@@ -15,9 +15,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from gear_whine_ros import options
-from gear_whine_ros.errors import ParameterError
-from gear_whine_ros.options import NON_NEGATIVE, POSITIVE, check, coerce, spec
+from gear_whine_ros.core import options
+from gear_whine_ros.core.errors import ParameterError
+from gear_whine_ros.core.options import NON_NEGATIVE, POSITIVE, check, coerce, spec
 from gear_whine_ros.physics.profiles import ProfileSchedule, schedule_of
 
 MAX_TEETH = 400  # teeth of a gear, at most

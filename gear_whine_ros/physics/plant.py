@@ -19,7 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gear_whine_ros.errors import ParameterError, SimulationError
+from gear_whine_ros.contract.topics import MESH_FIELDS
+from gear_whine_ros.core.errors import ParameterError, SimulationError
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.friction import (
     hertz_pressure,
@@ -37,7 +38,6 @@ from gear_whine_ros.physics.mesh_stiffness import (
 from gear_whine_ros.physics.motor import HarmonicRipple, HeldRipple, MotorCommand
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.sensors import SensorModel, SensorParameters
-from gear_whine_ros.topics import MESH_FIELDS
 
 # Row layout of the sampled output (see kernel.sample_period).
 POSITION = slice(kn.O_POS, kn.O_POS + 4)

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gear_whine_ros.errors import InputFileError, ParameterError
+from gear_whine_ros.core.errors import InputFileError, ParameterError
 
 # What each profile sets: (rig parameter, unit, allowed range).
 QUANTITIES = {"mesh_frequency": ("Hz", 0.0, 5000.0), "load_torque": ("N m", -1e4, 1e4)}

@@ -31,9 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gear_whine_ros.errors import ParameterError
-from gear_whine_ros.jit import kernel_jit
-from gear_whine_ros.options import check, spec
+from gear_whine_ros.core.errors import ParameterError
+from gear_whine_ros.core.jit import kernel_jit
+from gear_whine_ros.core.options import check, spec
 from gear_whine_ros.physics import kernel as kn
 
 SOURCES = ("encoder", "accelerometer")

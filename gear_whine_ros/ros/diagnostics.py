@@ -22,9 +22,9 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from gear_whine_ros.health import Health
+from gear_whine_ros.contract.topics import DIAGNOSTICS
+from gear_whine_ros.rig.health import Health
 from gear_whine_ros.ros.runtime import qos
-from gear_whine_ros.topics import DIAGNOSTICS
 
 DIAGNOSTICS_PERIOD = 1.0  # [s] of wall time
 

@@ -22,8 +22,7 @@ from geometry_msgs.msg import AccelStamped, WrenchStamped
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, Int64, MultiArrayDimension
 
-from gear_whine_ros.physics import kernel as kn
-from gear_whine_ros.topics import (
+from gear_whine_ros.contract.topics import (
     DRIVE_TORQUE,
     ENCODER,
     GEAR_ANGULAR_ACCEL,
@@ -37,6 +36,7 @@ from gear_whine_ros.topics import (
     TORQUE_RIPPLE,
     layout_label,
 )
+from gear_whine_ros.physics import kernel as kn
 
 _CLASSES = {f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}": cls
             for cls in (AccelStamped, WrenchStamped, Imu, JointState, Float64MultiArray, Int64,

@@ -18,7 +18,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 
-from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.core.errors import ParameterError
 
 T = TypeVar("T")
 

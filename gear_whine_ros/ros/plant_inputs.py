@@ -19,16 +19,13 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
-from gear_whine_ros.ros.block_wire import BlockWire
-from gear_whine_ros.ros.runtime import qos
-from gear_whine_ros.ros.wire import MessageReader
-from gear_whine_ros.topics import (
+from gear_whine_ros.contract.topics import (
     RIPPLE_COEFFICIENTS,
     RIPPLE_SAMPLES,
     STEADY_TORQUE,
     TORQUE_RIPPLE,
 )
-from gear_whine_ros.transport import (
+from gear_whine_ros.rig.transport import (
     COEFFICIENT_COLUMNS,
     ORDER_ROWS,
     RIPPLE_SAMPLE_COLUMNS,
@@ -38,6 +35,9 @@ from gear_whine_ros.transport import (
     held_stamp,
     stamp_ns,
 )
+from gear_whine_ros.ros.block_wire import BlockWire
+from gear_whine_ros.ros.runtime import qos
+from gear_whine_ros.ros.wire import MessageReader
 
 STEADY, RIPPLE = "steady", "ripple"
 

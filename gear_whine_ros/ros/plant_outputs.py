@@ -24,17 +24,17 @@ from rclpy.publisher import Publisher
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from gear_whine_ros.ros import messages
-from gear_whine_ros.ros.block_wire import BlockWire
-from gear_whine_ros.ros.runtime import qos
-from gear_whine_ros.ros.wire import SENSOR_TOPICS, TickWire
-from gear_whine_ros.topics import (
+from gear_whine_ros.contract.topics import (
     DRIVE_TORQUE,
     SENSOR_BLOCK,
     TOPICS_BY_NAME,
     TORQUE_RIPPLE,
 )
-from gear_whine_ros.transport import RECORD_COLUMNS, SAMPLE_ROWS, SENSOR_COLUMNS
+from gear_whine_ros.rig.transport import RECORD_COLUMNS, SAMPLE_ROWS, SENSOR_COLUMNS
+from gear_whine_ros.ros import messages
+from gear_whine_ros.ros.block_wire import BlockWire
+from gear_whine_ros.ros.runtime import qos
+from gear_whine_ros.ros.wire import SENSOR_TOPICS, TickWire
 
 REFRESH = 0.2  # [s] wall clock between re-counts of a per-sample topic's subscribers
 # [s] of simulated time per record message: at 10 kHz 100 ticks, every 5th block of 20;

@@ -15,9 +15,9 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray, Int64
 
+from gear_whine_ros.contract.topics import RECORD_BLOCK, RECORDER_PROGRESS
 from gear_whine_ros.ros.runtime import qos
 from gear_whine_ros.ros.taps import Taps
-from gear_whine_ros.topics import RECORD_BLOCK, RECORDER_PROGRESS
 
 
 class RecordLink:

@@ -17,9 +17,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from gear_whine_ros.config import parse_parameter_files
-from gear_whine_ros.errors import GearWhineError, InputFileError
-from gear_whine_ros.topics import TopicSpec
+from gear_whine_ros.contract.topics import TopicSpec
+from gear_whine_ros.core.config import parse_parameter_files
+from gear_whine_ros.core.errors import GearWhineError, InputFileError
 
 try:  # 3-8x the message rate of the single-threaded executor (platform notes)
     from rclpy.experimental import EventsExecutor

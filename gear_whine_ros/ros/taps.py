@@ -14,8 +14,8 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
+from gear_whine_ros.contract.topics import TopicSpec
 from gear_whine_ros.ros.messages import message_class
-from gear_whine_ros.topics import TopicSpec
 
 
 class Taps:

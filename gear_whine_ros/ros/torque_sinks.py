@@ -36,6 +36,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
+from gear_whine_ros.contract.topics import RIPPLE_COEFFICIENTS, RIPPLE_SAMPLES, TORQUE_RIPPLE
 from gear_whine_ros.drive.cia402 import Cia402Sink
 from gear_whine_ros.drive.cia402_od import EDS
 from gear_whine_ros.drive.drive_options import DriveOptions
@@ -45,11 +46,7 @@ from gear_whine_ros.drive.lifecycle import ACTIVE, DriveStatus
 from gear_whine_ros.drive.odrive import DBC, OdriveFrames, OdriveSink, load_dbc, open_bus
 from gear_whine_ros.drive.ripple_guard import RippleGuard
 from gear_whine_ros.physics.motor import HarmonicRipple
-from gear_whine_ros.ros.block_wire import BlockWire
-from gear_whine_ros.ros.runtime import qos
-from gear_whine_ros.ros.wire import TickWire
-from gear_whine_ros.topics import RIPPLE_COEFFICIENTS, RIPPLE_SAMPLES, TORQUE_RIPPLE
-from gear_whine_ros.transport import (
+from gear_whine_ros.rig.transport import (
     COEFFICIENT_COLUMNS,
     ORDER_ROWS,
     RIPPLE_SAMPLE_COLUMNS,
@@ -57,6 +54,9 @@ from gear_whine_ros.transport import (
     Transport,
     coefficient_rows,
 )
+from gear_whine_ros.ros.block_wire import BlockWire
+from gear_whine_ros.ros.runtime import qos
+from gear_whine_ros.ros.wire import TickWire
 
 
 class TorqueSink(Protocol):

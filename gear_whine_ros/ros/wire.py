@@ -18,9 +18,7 @@ import numpy as np
 from rclpy.serialization import deserialize_message
 
 from gear_whine_ros.bag.rig_bag import CdrTemplate, topic_template
-from gear_whine_ros.physics import kernel as kn
-from gear_whine_ros.ros.messages import message_class, stamp_ns
-from gear_whine_ros.topics import (
+from gear_whine_ros.contract.topics import (
     DRIVE_TORQUE,
     ENCODER,
     GEAR_ANGULAR_ACCEL,
@@ -35,6 +33,8 @@ from gear_whine_ros.topics import (
     TORQUE_RIPPLE,
     TopicSpec,
 )
+from gear_whine_ros.physics import kernel as kn
+from gear_whine_ros.ros.messages import message_class, stamp_ns
 
 _STAMP = struct.Struct("<iI")
 # Every stamped rig message starts with its std_msgs/Header: after the 4-byte CDR

@@ -7,7 +7,7 @@ from collections.abc import Callable
 import numpy as np
 
 from gear_whine_ros.bag.rig_bag import TickBatch
-from gear_whine_ros.topics import MESH_FIELDS
+from gear_whine_ros.contract.topics import MESH_FIELDS
 
 
 def tick_batch(col: Callable[[int], np.ndarray], time_ns: np.ndarray,

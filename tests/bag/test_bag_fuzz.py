@@ -30,11 +30,13 @@ from mcap.reader import make_reader
 from gear_whine_ros.bag.bag_reader import read_bag
 from gear_whine_ros.bag.mcap_reader import read_mcap
 from gear_whine_ros.bag.rig_bag import TYPESTORE, RigBagWriter, TickBatch, read_rig_bag
-from gear_whine_ros.errors import InputFileError
+from gear_whine_ros.contract.topics import RIG_TIMING, layout_label
+from gear_whine_ros.core.errors import InputFileError
+from gear_whine_ros.offline.simulate import simulate
 from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.simulate import simulate
-from gear_whine_ros.topics import RIG_TIMING, layout_label
 from tests.bag.synthetic_ticks import tick_batch
+
+pytestmark = pytest.mark.slow  # thousands of damaged bags
 
 SEED = 20261213
 TRUNCATIONS = 200  # evenly spread cut points, plus every record boundary

@@ -27,7 +27,7 @@ from gear_whine_ros.bag.mcap_reader import read_mcap
 from gear_whine_ros.bag.raw_writer import RawBagWriter
 from gear_whine_ros.bag.repair import repair
 from gear_whine_ros.bag.rig_bag import TYPESTORE, RigBagWriter, TickBatch, rosbags_qos
-from gear_whine_ros.topics import (
+from gear_whine_ros.contract.topics import (
     RIG_TIMING,
     TICK_TOPICS,
     TOPICS_BY_NAME,

@@ -24,10 +24,10 @@ from gear_whine_ros.bag.mcap_reader import read_mcap
 from gear_whine_ros.bag.raw_writer import RawBagWriter
 from gear_whine_ros.bag.repair import repair
 from gear_whine_ros.bag.rig_bag import TYPESTORE, read_rig_bag
-from gear_whine_ros.errors import InputFileError
+from gear_whine_ros.contract.topics import TOPICS_BY_NAME
+from gear_whine_ros.core.errors import InputFileError
+from gear_whine_ros.offline.simulate import simulate
 from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.simulate import simulate
-from gear_whine_ros.topics import TOPICS_BY_NAME
 
 
 def _simulated(path: Path, duration: float = 0.15) -> Path:
@@ -137,6 +137,7 @@ def test_a_sqlite_bag_and_an_edited_metadata_are_refused(bag: Path, tmp_path: Pa
         read_bag(edited)
 
 
+@pytest.mark.slow
 def test_wrong_types_missing_topics_and_empty_bags_are_one_line_errors(tmp_path: Path) -> None:
     wrong = tmp_path / "wrong"
     with Writer(wrong, version=9, storage_plugin=StoragePlugin.MCAP) as w:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import struct
 from importlib.metadata import version
 from pathlib import Path
@@ -17,6 +18,7 @@ from rosbags.interfaces import QosDurability, QosHistory, QosReliability
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from gear_whine_ros.bag import rig_bag
 from gear_whine_ros.bag.rig_bag import (
     CHUNK_BYTES,
     TYPESTORE,
@@ -25,8 +27,7 @@ from gear_whine_ros.bag.rig_bag import (
     read_rig_bag,
     topic_template,
 )
-from gear_whine_ros.errors import InputFileError
-from gear_whine_ros.topics import (
+from gear_whine_ros.contract.topics import (
     ENCODER,
     FXLMS_WEIGHTS,
     JOINT_NAMES,
@@ -36,6 +37,7 @@ from gear_whine_ros.topics import (
     TOPICS_BY_NAME,
     layout_label,
 )
+from gear_whine_ros.core.errors import InputFileError
 from tests.bag.synthetic_ticks import tick_batch
 
 TICKS = 2000
@@ -159,6 +161,7 @@ def test_rosbags_reads_every_message_as_written(bag: Path) -> None:
     assert last.layout.dim[0].label.split(",") == list(MESH_FIELDS)
 
 
+@pytest.mark.slow
 def test_mcap_reads_every_message_as_written(bag: Path) -> None:
     """mcap + mcap_ros2 decoder: ros2 profile, ros2msg schemas, cdr, times, sequence."""
     with (bag / "rig.mcap").open("rb") as f:
@@ -455,3 +458,24 @@ def test_rosbags_is_the_version_the_fast_writer_was_validated_with() -> None:
     # The bulk MCAP path subclasses rosbags' internal MCAP storage (rosbag2.storage_mcap):
     # an upgrade must be re-validated by this file's round trips before the pin moves.
     assert version("rosbags") == "0.11.9"
+
+
+def test_a_bag_is_not_started_on_a_nearly_full_disk(tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """Below MIN_FREE_BYTES free the writer refuses with the figures, and leaves no
+    directory behind. The free space is what shutil reports; a real nearly full disk is
+    not something a test can make on any machine, so the report is set."""
+    free = rig_bag.MIN_FREE_BYTES - 1
+
+    def nearly_full(path):
+        return shutil._ntuple_diskusage(10 * rig_bag.MIN_FREE_BYTES, 0, free)
+
+    monkeypatch.setattr(rig_bag.shutil, "disk_usage", nearly_full)
+    out = tmp_path / "bag"
+    with pytest.raises(InputFileError, match=r"only 15 MiB free there, 16 MiB needed"):
+        RigBagWriter(out)
+    assert not out.exists()
+    monkeypatch.setattr(rig_bag.shutil, "disk_usage",
+                        lambda path: shutil._ntuple_diskusage(0, 0, rig_bag.MIN_FREE_BYTES))
+    RigBagWriter(out).close()  # exactly the minimum is enough
+    assert (out / "metadata.yaml").is_file()

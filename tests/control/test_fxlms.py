@@ -9,7 +9,7 @@ import pytest
 
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController, step_size_bound
 from gear_whine_ros.control.secondary_path import SecondaryPath
-from gear_whine_ros.errors import InputFileError, ParameterError
+from gear_whine_ros.core.errors import InputFileError, ParameterError
 
 RATE = 10_000.0
 DT = 1.0 / RATE

@@ -7,7 +7,7 @@ import pytest
 
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
 from gear_whine_ros.control.observer import Observer
-from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.core.errors import ParameterError
 from tests.control.test_fxlms import DT, MESH_HZ, TEETH, table
 
 

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from gear_whine_ros.control.pid import PidGains, PidSpeedController
-from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.core.errors import ParameterError
+from gear_whine_ros.offline.simulate import simulate
 from gear_whine_ros.physics import kernel
 from gear_whine_ros.physics.geometry import gear_geometry
 from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.simulate import simulate
 
 TARGET = 2.0 * math.pi * 200.0 / 70.0  # gear speed at 200 Hz mesh frequency [rad/s]
 BAND = 0.005  # +-0.5 % of the set point

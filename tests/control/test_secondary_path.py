@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gear_whine_ros.control.secondary_path import SecondaryPath, load_secondary_path
-from gear_whine_ros.errors import InputFileError
+from gear_whine_ros.core.errors import InputFileError
 
 
 def _path() -> SecondaryPath:

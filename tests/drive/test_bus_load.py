@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 
+from gear_whine_ros.core.errors import ParameterError
 from gear_whine_ros.drive.bus_load import (
     MAX_LOAD,
     bus_load,
@@ -13,7 +14,6 @@ from gear_whine_ros.drive.bus_load import (
     max_send_rate,
 )
 from gear_whine_ros.drive.drive_options import DriveOptions
-from gear_whine_ros.errors import ParameterError
 
 
 def test_worst_case_frame_lengths() -> None:

@@ -10,11 +10,11 @@ import canopen
 import numpy as np
 import pytest
 
+from gear_whine_ros.core.errors import InputFileError, ParameterError
 from gear_whine_ros.drive.cia402 import Cia402Sink
 from gear_whine_ros.drive.cia402_od import EDS, load_od, per_mille
 from gear_whine_ros.drive.cia402_timing import RPDO_DEADLINE, STATUS_PERIOD
 from gear_whine_ros.drive.ripple_guard import GuardConfig, RippleGuard
-from gear_whine_ros.errors import InputFileError, ParameterError
 from tests.drive.cia402_link import NODE, RATED, Link
 
 

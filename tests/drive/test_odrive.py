@@ -12,6 +12,7 @@ import cantools
 import numpy as np
 import pytest
 
+from gear_whine_ros.core.errors import InputFileError, ParameterError
 from gear_whine_ros.drive.emulated_odrive import EmulatedOdrive
 from gear_whine_ros.drive.odrive import (
     AXIS_CLOSED_LOOP,
@@ -23,7 +24,6 @@ from gear_whine_ros.drive.odrive import (
     open_bus,
 )
 from gear_whine_ros.drive.ripple_guard import GuardConfig, RippleGuard
-from gear_whine_ros.errors import InputFileError, ParameterError
 
 NODE = 3
 FRAME = 1e-3

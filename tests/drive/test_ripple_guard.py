@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from gear_whine_ros.core.errors import ParameterError
 from gear_whine_ros.drive.ripple_guard import GuardConfig, RippleGuard
-from gear_whine_ros.errors import ParameterError
 
 FRAME = 1e-3  # [s] a 1 kHz bus frame rate
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.core.errors import ParameterError
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import MESH, Plant
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gear_whine_ros.contract.topics import MESH_FIELDS
+from gear_whine_ros.offline.simulate import simulate
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import MESH
-from gear_whine_ros.simulate import simulate
-from gear_whine_ros.topics import MESH_FIELDS
-from gear_whine_ros.transport import Transport
+from gear_whine_ros.rig.transport import Transport
 
 MESH_HZ = 200.0
 CHANNELS = {

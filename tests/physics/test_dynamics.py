@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from gear_whine_ros.contract.topics import MESH_FIELDS
+from gear_whine_ros.offline.simulate import simulate
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.linear_model import mass_stiffness_damping
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import MESH, Plant
-from gear_whine_ros.simulate import simulate
-from gear_whine_ros.topics import MESH_FIELDS
-from gear_whine_ros.transport import Transport
+from gear_whine_ros.rig.transport import Transport
 from tests.physics.rig_cases import conservative, constant_stiffness, from_state, to_state
 
 K_MEAN = 2.4586e8  # [N/m] about the analytical mean, any positive value would do

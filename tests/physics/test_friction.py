@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from gear_whine_ros.contract.topics import MESH_FIELDS
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics import plant as plant_module
 from gear_whine_ros.physics.friction import (
@@ -27,7 +28,6 @@ from gear_whine_ros.physics.friction import (
 from gear_whine_ros.physics.geometry import gear_geometry
 from gear_whine_ros.physics.load_sharing import load_share
 from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.topics import MESH_FIELDS
 
 # docs/model.md, Xu et al. (2007) coefficient table b1..b9.
 B = (-8.916465, 1.03303, 1.036077, -0.354068, 2.812084, -0.100601, 0.752755, -0.390958,

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.core.errors import ParameterError
 from gear_whine_ros.physics.geometry import DOUBLE_CONTACT, SINGLE_CONTACT, gear_geometry
 from gear_whine_ros.physics.parameters import RigParameters
 

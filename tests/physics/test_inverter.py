@@ -11,14 +11,19 @@ import numpy as np
 import pytest
 
 from gear_whine_ros.control.secondary_path import SecondaryPath
-from gear_whine_ros.errors import ParameterError
-from gear_whine_ros.identification import ChirpSettings, describe, identify, inverter_mismatch
+from gear_whine_ros.core.errors import ParameterError
+from gear_whine_ros.core.resources import secondary_path_file
+from gear_whine_ros.offline.identification import (
+    ChirpSettings,
+    describe,
+    identify,
+    inverter_mismatch,
+)
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.inverter import InverterParameters
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import Plant
-from gear_whine_ros.resources import secondary_path_file
-from gear_whine_ros.transport import Transport
+from gear_whine_ros.rig.transport import Transport
 
 H = RigParameters().step  # [s] the physics step
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gear_whine_ros.contract.topics import MESH_FIELDS
 from gear_whine_ros.physics import plant as plant_module
 from gear_whine_ros.physics.geometry import gear_geometry
 from gear_whine_ros.physics.load_sharing import load_share, zone_shares
 from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.topics import MESH_FIELDS
 
 EPS = gear_geometry(RigParameters()).contact_ratio  # 1.7776 for the paper's pair
 PERIODS = 5

@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gear_whine_ros.cli import main as cli_main
-from gear_whine_ros.errors import InputFileError
+from gear_whine_ros.cli.main import main as cli_main
+from gear_whine_ros.contract.topics import MESH_FIELDS
+from gear_whine_ros.core.errors import InputFileError
 from gear_whine_ros.physics import plant as plant_module
 from gear_whine_ros.physics.geometry import gear_geometry
 from gear_whine_ros.physics.mesh_stiffness import (
@@ -19,7 +20,6 @@ from gear_whine_ros.physics.mesh_stiffness import (
 )
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.tooth_stiffness import pair_stiffness
-from gear_whine_ros.topics import MESH_FIELDS
 
 PARAMS = RigParameters()
 GEOMETRY = gear_geometry(PARAMS)

@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gear_whine_ros.errors import InputFileError, ParameterError
+from gear_whine_ros.core.errors import InputFileError, ParameterError
+from gear_whine_ros.offline.simulate import simulate
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.profiles import LOAD, SPEED, parse_profile
-from gear_whine_ros.simulate import simulate
-from gear_whine_ros.transport import Transport
+from gear_whine_ros.rig.transport import Transport
 
 
 def test_constant_ramp_and_steps() -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.core.errors import ParameterError
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.motor import MotorCommand
 from gear_whine_ros.physics.parameters import RigParameters

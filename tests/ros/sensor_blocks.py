@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from gear_whine_ros.rig.transport import SAMPLE_ROWS, SENSOR_COLUMNS
 from gear_whine_ros.ros.block_wire import BlockWire
-from gear_whine_ros.transport import SAMPLE_ROWS, SENSOR_COLUMNS
 
 WIRE = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
 PERIOD = 1e-4  # [s] 10 kHz

@@ -9,14 +9,14 @@ from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray
 
 from gear_whine_ros.bag.rig_bag import TYPESTORE
-from gear_whine_ros.ros.block_wire import MAX_CACHED, BlockWire
-from gear_whine_ros.transport import (
+from gear_whine_ros.rig.transport import (
     COEFFICIENT_COLUMNS,
     ORDER_ROWS,
     RECORD_COLUMNS,
     SAMPLE_ROWS,
     SENSOR_COLUMNS,
 )
+from gear_whine_ros.ros.block_wire import MAX_CACHED, BlockWire
 
 LAYOUTS = [(SAMPLE_ROWS, SENSOR_COLUMNS), (SAMPLE_ROWS, RECORD_COLUMNS),
            (ORDER_ROWS, COEFFICIENT_COLUMNS)]

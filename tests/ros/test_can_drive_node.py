@@ -26,6 +26,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
+from gear_whine_ros.core.errors import ParameterError
 from gear_whine_ros.drive import ds402_states as ds402
 from gear_whine_ros.drive.cia402_timing import HEARTBEAT_TIMEOUT
 from gear_whine_ros.drive.emulated_cia402 import EmulatedCia402
@@ -37,13 +38,13 @@ from gear_whine_ros.drive.odrive import (
     load_dbc,
     open_bus,
 )
-from gear_whine_ros.errors import ParameterError
 from gear_whine_ros.fxlms_node import FxlmsNode
-from gear_whine_ros.health import ERROR
+from gear_whine_ros.rig.health import ERROR
 from tests.ros.ros_domain import ros_domain
 from tests.ros.sensor_blocks import sensor_block
+from tests.support import ROS_DOMAINS, node_env
 
-DOMAIN_ID = 174
+DOMAIN_ID = ROS_DOMAINS.new()
 SPEED = 2 * math.pi * 200 / 70
 WATCHDOG, FADE, RATE = 0.02, 0.02, 1000.0
 SECONDS = 2.0  # [s] of wall time the frames are counted over
@@ -414,14 +415,12 @@ def test_bad_drive_configuration_is_a_clear_error_at_start(context, tmp_path) ->
                                            override])
 
 
+@pytest.mark.graph
 def test_a_bad_drive_configuration_stops_the_node_process_in_one_line(tmp_path) -> None:
-    import os
     import subprocess
     import sys
-    from pathlib import Path
 
-    env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID),
-           "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    env = node_env(DOMAIN_ID)
     run = subprocess.run(
         [sys.executable, "-m", "gear_whine_ros.fxlms_node", "--ros-args",
          "-p", "drive.sink:=odrive", "-p", "drive.emulated_drive:=false",

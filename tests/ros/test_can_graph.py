@@ -8,11 +8,12 @@ from pathlib import Path
 import numpy as np
 
 from gear_whine_ros.bag.rig_bag import read_rig_bag
-from gear_whine_ros.rig_launcher import run_rig
-from gear_whine_ros.rig_report import findings
-from gear_whine_ros.topics import TORQUE_RIPPLE
+from gear_whine_ros.contract.topics import TORQUE_RIPPLE
+from gear_whine_ros.graph.rig_launcher import run_rig
+from gear_whine_ros.studies.rig_report import findings
+from tests.support import ROS_DOMAINS
 
-DOMAIN_ID, DOMAIN_CIA402 = 176, 192
+DOMAIN_ID, DOMAIN_CIA402 = ROS_DOMAINS.new(), ROS_DOMAINS.new()
 
 
 def test_lockstep_b_over_the_odrive_sink_attenuates_at_least_15_db(tmp_path: Path) -> None:

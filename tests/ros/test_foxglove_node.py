@@ -7,7 +7,6 @@ WebSocket with the minimal client of tests/foxglove_ws.py.
 
 from __future__ import annotations
 
-import os
 import queue
 import signal
 import socket
@@ -22,22 +21,21 @@ import pytest
 from rclpy.node import Node
 
 from gear_whine_ros.bag.rig_bag import topic_template
+from gear_whine_ros.contract.topics import GEAR_BEARING_IMU, LIVE_TOPICS, MESH, MESH_FIELDS
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.runtime import qos
-from gear_whine_ros.topics import GEAR_BEARING_IMU, LIVE_TOPICS, MESH, MESH_FIELDS
 from tests.foxglove_ws import FoxgloveClient
 from tests.ros.ros_domain import ros_domain
+from tests.support import ROS_DOMAINS, node_env
 
-DOMAIN_ID = 200
+DOMAIN_ID = ROS_DOMAINS.new()
 TIMEOUT = 30.0  # [s] bound on every wait
 REPO = Path(__file__).resolve().parents[2]
 MAX_RATE = 20.0  # [Hz] the node's limit in the rate test
 
 
 def _env() -> dict[str, str]:
-    return {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID),
-            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PYTHONPATH": str(REPO),
-            "PYTHONUNBUFFERED": "1"}
+    return {**node_env(DOMAIN_ID), "PYTHONUNBUFFERED": "1"}
 
 
 def _run(*params: str) -> subprocess.CompletedProcess:

@@ -15,8 +15,7 @@ from pathlib import Path
 from rosbags.highlevel import AnyReader
 
 from gear_whine_ros.bag.rig_bag import TYPESTORE
-from gear_whine_ros.rig_launcher import run_rig
-from gear_whine_ros.topics import (
+from gear_whine_ros.contract.topics import (
     DIAGNOSTICS,
     ENCODER,
     FXLMS_WEIGHTS,
@@ -24,9 +23,11 @@ from gear_whine_ros.topics import (
     MESH,
     TOPICS_BY_NAME,
 )
+from gear_whine_ros.graph.rig_launcher import run_rig
 from tests.foxglove_ws import FoxgloveClient
+from tests.support import ROS_DOMAINS
 
-DOMAIN_ID = 201
+DOMAIN_ID = ROS_DOMAINS.new()
 DURATION = 1.0  # [s] simulated
 TIMEOUT = 300.0  # [s] bound on the whole run
 

@@ -13,26 +13,27 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
-from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
-from gear_whine_ros.control.secondary_path import load_secondary_path
-from gear_whine_ros.errors import InputFileError, ParameterError
-from gear_whine_ros.fxlms_node import FxlmsNode
-from gear_whine_ros.resources import secondary_path_file
-from gear_whine_ros.ros import messages
-from gear_whine_ros.ros.block_wire import BlockWire
-from gear_whine_ros.ros.runtime import qos
-from gear_whine_ros.topics import (
+from gear_whine_ros.contract.topics import (
     FXLMS_COEFFICIENTS,
     FXLMS_WEIGHTS,
     RIPPLE_COEFFICIENTS,
     SENSOR_BLOCK,
     TORQUE_RIPPLE,
 )
-from gear_whine_ros.transport import COEFFICIENT_COLUMNS, ORDER_ROWS, harmonic_from_rows
+from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
+from gear_whine_ros.control.secondary_path import load_secondary_path
+from gear_whine_ros.core.errors import InputFileError, ParameterError
+from gear_whine_ros.core.resources import secondary_path_file
+from gear_whine_ros.fxlms_node import FxlmsNode
+from gear_whine_ros.rig.transport import COEFFICIENT_COLUMNS, ORDER_ROWS, harmonic_from_rows
+from gear_whine_ros.ros import messages
+from gear_whine_ros.ros.block_wire import BlockWire
+from gear_whine_ros.ros.runtime import qos
 from tests.ros.ros_domain import ros_domain
 from tests.ros.sensor_blocks import sensor_block
+from tests.support import ROS_DOMAINS
 
-DOMAIN_ID = 175
+DOMAIN_ID = ROS_DOMAINS.new()
 TIMEOUT = 10.0
 SPEED = 2 * math.pi * 200 / 70
 TICKS = 60

@@ -8,7 +8,6 @@ whatif` computes open loop over the same ticks.
 from __future__ import annotations
 
 import dataclasses
-import os
 import signal
 import subprocess
 import sys
@@ -25,28 +24,29 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
-from gear_whine_ros import whatif
-from gear_whine_ros.control.fxlms import FxlmsConfig
-from gear_whine_ros.control.secondary_path import load_secondary_path
-from gear_whine_ros.errors import ParameterError
-from gear_whine_ros.fxlms_node import FxlmsNode
-from gear_whine_ros.physics.motor import HarmonicRipple
-from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.resources import secondary_path_file
-from gear_whine_ros.ros import messages
-from gear_whine_ros.ros.runtime import qos
-from gear_whine_ros.simulate import simulate
-from gear_whine_ros.topics import (
+from gear_whine_ros.contract.topics import (
     ENCODER,
     FXLMS_WEIGHTS,
     GEAR_BEARING_IMU,
     JOINT_NAMES,
     TORQUE_RIPPLE,
 )
-from gear_whine_ros.transport import Transport
+from gear_whine_ros.control.fxlms import FxlmsConfig
+from gear_whine_ros.control.secondary_path import load_secondary_path
+from gear_whine_ros.core.errors import ParameterError
+from gear_whine_ros.core.resources import secondary_path_file
+from gear_whine_ros.fxlms_node import FxlmsNode
+from gear_whine_ros.offline.simulate import simulate
+from gear_whine_ros.physics.motor import HarmonicRipple
+from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.rig.transport import Transport
+from gear_whine_ros.ros import messages
+from gear_whine_ros.ros.runtime import qos
+from gear_whine_ros.studies import whatif
 from tests.ros.ros_domain import ros_domain
+from tests.support import ROS_DOMAINS, node_env
 
-DOMAIN_ID = 205
+DOMAIN_ID = ROS_DOMAINS.new()
 REPO = Path(__file__).resolve().parents[2]
 SIGNAL = "gear_bearing_loa"
 FIRST, TICKS = 2000, 600  # the ticks replayed: 0.2-0.26 s of the bag
@@ -67,8 +67,7 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> whatif.Recording:
 
 
 def _start_node() -> subprocess.Popen:
-    env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID),
-           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PYTHONPATH": str(REPO)}
+    env = node_env(DOMAIN_ID)
     return subprocess.Popen(
         [sys.executable, "-m", "gear_whine_ros.fxlms_node", "--ros-args",
          "-p", "observer:=true", "-p", f"control_start:={CONTROL_START}",

@@ -19,21 +19,9 @@ import pytest
 import yaml
 from rosbags.highlevel import AnyReader
 
-from gear_whine_ros import analysis
 from gear_whine_ros.bag.rig_bag import read_rig_bag
-from gear_whine_ros.control.fxlms import FxlmsConfig
-from gear_whine_ros.control.secondary_path import load_secondary_path
-from gear_whine_ros.error_signals import CONTROLLERS
-from gear_whine_ros.health import ERROR, OK
-from gear_whine_ros.physics.inverter import InverterParameters
-from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.physics.sensors import SensorParameters
-from gear_whine_ros.resources import secondary_path_file
-from gear_whine_ros.rig_launcher import run_rig
-from gear_whine_ros.rig_report import findings
-from gear_whine_ros.ros.diagnostics import DIAGNOSTICS_PERIOD
-from gear_whine_ros.simulate import Control, simulate
-from gear_whine_ros.topics import (
+from gear_whine_ros.contract.error_signals import CONTROLLERS
+from gear_whine_ros.contract.topics import (
     DIAGNOSTICS,
     DRIVE_TORQUE,
     FXLMS_WEIGHTS,
@@ -42,13 +30,24 @@ from gear_whine_ros.topics import (
     TICK_TOPICS,
     TORQUE_RIPPLE,
 )
-from gear_whine_ros.transport import Transport, weights_due
+from gear_whine_ros.control.fxlms import FxlmsConfig
+from gear_whine_ros.control.secondary_path import load_secondary_path
+from gear_whine_ros.core.resources import secondary_path_file
+from gear_whine_ros.graph.rig_launcher import run_rig
+from gear_whine_ros.offline.simulate import Control, simulate
+from gear_whine_ros.physics.inverter import InverterParameters
+from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.physics.sensors import SensorParameters
+from gear_whine_ros.rig.health import ERROR, OK
+from gear_whine_ros.rig.transport import Transport, weights_due
+from gear_whine_ros.ros.diagnostics import DIAGNOSTICS_PERIOD
+from gear_whine_ros.studies import analysis
+from gear_whine_ros.studies.rig_report import findings
+from tests.support import ROS_DOMAINS, node_env
 
 REPO = Path(__file__).resolve().parents[2]
-DOMAIN_LOCKSTEP, DOMAIN_REALTIME, DOMAIN_KILL, DOMAIN_REPEAT = 178, 179, 180, 181
-DOMAIN_NOISY = 161
-DOMAIN_NOISY_SAMPLES = 162
-DOMAIN_PROFILES = 163
+DOMAIN_LOCKSTEP, DOMAIN_REALTIME, DOMAIN_KILL, DOMAIN_REPEAT = (ROS_DOMAINS.new() for _ in range(4))
+DOMAIN_NOISY, DOMAIN_NOISY_SAMPLES, DOMAIN_PROFILES = (ROS_DOMAINS.new() for _ in range(3))
 DURATION = 1.0  # [s] simulated: 0.5 s baseline, 0.5 s controller B
 TICKS = 10_000
 
@@ -335,8 +334,7 @@ def _diagnostics(bag: Path) -> list[tuple[float, str, int, str]]:
 
 
 def _node(module: str, *args: str, domain: int) -> subprocess.CompletedProcess:
-    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "PYTHONPATH": str(REPO),
-           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    env = node_env(domain)
     return subprocess.run([sys.executable, "-m", module, *args], capture_output=True,
                           text=True, timeout=60, env=env, check=False)
 

@@ -11,16 +11,16 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from gear_whine_ros.bag.rig_bag import TYPESTORE, read_rig_bag, topic_template
-from gear_whine_ros.physics import kernel as kn
-from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.physics.plant import Plant
-from gear_whine_ros.ros import messages
-from gear_whine_ros.topics import (
+from gear_whine_ros.contract.topics import (
     DRIVE_TORQUE,
     MESH_FIELDS,
     STEADY_TORQUE,
     TOPICS_BY_NAME,
 )
+from gear_whine_ros.physics import kernel as kn
+from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.physics.plant import Plant
+from gear_whine_ros.ros import messages
 
 TIME_NS = 1_234_500_000
 

@@ -18,20 +18,21 @@ from rclpy.exceptions import InvalidNamespaceException
 from rclpy.validate_namespace import validate_namespace
 
 from gear_whine_ros.bag.rig_bag import read_rig_bag
+from gear_whine_ros.contract.error_signals import CONTROLLERS
+from gear_whine_ros.contract.topics import TICK_TOPICS
 from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.secondary_path import load_secondary_path
-from gear_whine_ros.error_signals import CONTROLLERS
-from gear_whine_ros.errors import ParameterError
-from gear_whine_ros.graph import check_namespace, ros_arguments
+from gear_whine_ros.core.errors import ParameterError
+from gear_whine_ros.core.resources import secondary_path_file
+from gear_whine_ros.graph.plan import check_namespace, ros_arguments
+from gear_whine_ros.graph.rig_launcher import run_rig
+from gear_whine_ros.offline.simulate import Control, simulate
 from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.resources import secondary_path_file
-from gear_whine_ros.rig_launcher import run_rig
-from gear_whine_ros.simulate import Control, simulate
-from gear_whine_ros.topics import TICK_TOPICS
-from gear_whine_ros.transport import Transport
+from gear_whine_ros.rig.transport import Transport
 from tests.ros.ros_domain import ros_domain
+from tests.support import ROS_DOMAINS
 
-DOMAIN = 160
+DOMAIN = ROS_DOMAINS.new()
 DURATION = 0.7  # [s] simulated: the FxLMS of /rig1 on from 0.5 s
 RIGS = {"/rig1": "B", "/rig2": "none"}
 ROS_TOPICS = {"/rosout", "/parameter_events"}  # global by ROS's design

@@ -8,7 +8,6 @@ test stops only the ones it started, by PID.
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -16,19 +15,20 @@ from pathlib import Path
 
 import numpy as np
 
-from gear_whine_ros import whatif
 from gear_whine_ros.bag.rig_bag import _deserialize
+from gear_whine_ros.contract.topics import ENCODER, GEAR_BEARING_IMU, TORQUE_RIPPLE
 from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.secondary_path import load_secondary_path
+from gear_whine_ros.core.resources import secondary_path_file
+from gear_whine_ros.offline.simulate import simulate
 from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.resources import secondary_path_file
-from gear_whine_ros.simulate import simulate
-from gear_whine_ros.topics import ENCODER, GEAR_BEARING_IMU, TORQUE_RIPPLE
-from gear_whine_ros.transport import Transport
+from gear_whine_ros.rig.transport import Transport
+from gear_whine_ros.studies import whatif
+from tests.support import ROS_DOMAINS, node_env
 
 REPO = Path(__file__).resolve().parents[2]
 LISTENER = Path(__file__).with_name("bag_listener.py")
-DOMAIN_ID = 177
+DOMAIN_ID = ROS_DOMAINS.new()
 TIMEOUT = 120.0  # [s] bound of every process here (a cold numba cache compiles first)
 CONTROL_START = 0.2  # [s]
 SAMPLES = Transport("samples")  # a baseline bag of the paper's timing, a ripple per tick
@@ -40,8 +40,7 @@ REPLAY_RATE = 0.1
 
 
 def _env() -> dict[str, str]:
-    return {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID), "PYTHONPATH": str(REPO),
-            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    return node_env(DOMAIN_ID)
 
 
 def _stop(proc: subprocess.Popen) -> None:

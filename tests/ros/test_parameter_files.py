@@ -20,12 +20,13 @@ from rclpy.context import Context
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 
-from gear_whine_ros.config import load_parameter_files, node_parameters, parse_parameter_files
-from gear_whine_ros.errors import GearWhineError, ParameterError
-from gear_whine_ros.graph import NODE_NAMES, parameter_files
+from gear_whine_ros.core.config import load_parameter_files, node_parameters, parse_parameter_files
+from gear_whine_ros.core.errors import GearWhineError, ParameterError
+from gear_whine_ros.graph.plan import NODE_NAMES, parameter_files
 from gear_whine_ros.ros.runtime import check_parameter_files
+from tests.support import ROS_DOMAINS
 
-DOMAIN_ID = 168  # this test's own ROS domain (Fast DDS takes 0-232); no node talks here
+DOMAIN_ID = ROS_DOMAINS.new()  # no node talks here
 ASKED = ("plant_node", "pid_node")  # the nodes rcl is asked about, in each namespace
 NAMESPACES = ("/", "/rig1", "/rig1/sub")
 FQNS = tuple(f"{ns.rstrip('/')}/{node}" for ns in NAMESPACES for node in ASKED)

@@ -8,12 +8,13 @@ from rclpy.parameter import Parameter
 
 from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.pid import PidGains
-from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.core.errors import ParameterError
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.ros.parameters import declare
 from tests.ros.ros_domain import ros_domain
+from tests.support import ROS_DOMAINS
 
-DOMAIN_ID = 171  # this test's own ROS domain; nodes here never talk to each other
+DOMAIN_ID = ROS_DOMAINS.new()  # nodes here never talk to each other
 
 
 @pytest.fixture(scope="module", autouse=True)

@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import math
-import os
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,16 +16,17 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
+from gear_whine_ros.contract.topics import SENSOR_BLOCK, STEADY_TORQUE
 from gear_whine_ros.control.pid import PidGains, PidSpeedController
-from gear_whine_ros.errors import ParameterError
+from gear_whine_ros.core.errors import ParameterError
 from gear_whine_ros.pid_node import PidNode
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.runtime import qos
-from gear_whine_ros.topics import SENSOR_BLOCK, STEADY_TORQUE
 from tests.ros.ros_domain import ros_domain
 from tests.ros.sensor_blocks import sensor_block
+from tests.support import ROS_DOMAINS, node_env
 
-DOMAIN_ID = 172
+DOMAIN_ID = ROS_DOMAINS.new()
 TIMEOUT = 10.0  # [s] bound on every wait
 
 
@@ -87,9 +86,9 @@ def test_bad_parameter_is_a_parameter_error(context) -> None:
         PidNode(parameter_overrides=[Parameter("kp", value=-1.0)])
 
 
+@pytest.mark.graph
 def test_bad_parameter_on_the_command_line_is_one_line_and_exit_2() -> None:
-    env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID),
-           "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    env = node_env(DOMAIN_ID)
     result = subprocess.run(
         [sys.executable, "-m", "gear_whine_ros.pid_node", "--ros-args", "-p", "kp:=-1.0"],
         capture_output=True, text=True, timeout=60, env=env, check=False)
@@ -99,10 +98,10 @@ def test_bad_parameter_on_the_command_line_is_one_line_and_exit_2() -> None:
     assert lines == [lines[0]] and lines[0].startswith("pid_node: error:") and "'kp'" in lines[0]
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_node_process_stops_on_a_signal_within_a_second(sig: int) -> None:
-    env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID),
-           "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    env = node_env(DOMAIN_ID)
     proc = subprocess.Popen([sys.executable, "-m", "gear_whine_ros.pid_node"], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:

@@ -25,27 +25,33 @@ from gear_whine_ros.bag.bag_reader import read_bag
 from gear_whine_ros.bag.mcap_reader import read_mcap
 from gear_whine_ros.bag.repair import repair
 from gear_whine_ros.bag.rig_bag import read_rig_bag
-from gear_whine_ros.errors import InputFileError
-from gear_whine_ros.recorder_node import QUIET
-from gear_whine_ros.ros.block_wire import BlockWire
-from gear_whine_ros.ros.runtime import qos
-from gear_whine_ros.topics import (
+from gear_whine_ros.contract.topics import (
     DRIVE_TORQUE,
     FXLMS_COEFFICIENTS,
     FXLMS_WEIGHTS,
     RECORD_BLOCK,
     TICK_TOPICS,
 )
-from gear_whine_ros.transport import COEFFICIENT_COLUMNS, ORDER_ROWS, RECORD_COLUMNS, SAMPLE_ROWS
+from gear_whine_ros.core.errors import InputFileError
+from gear_whine_ros.recorder_node import QUIET
+from gear_whine_ros.rig.transport import (
+    COEFFICIENT_COLUMNS,
+    ORDER_ROWS,
+    RECORD_COLUMNS,
+    SAMPLE_ROWS,
+)
+from gear_whine_ros.ros.block_wire import BlockWire
+from gear_whine_ros.ros.runtime import qos
 from tests.ros.processes import stop
 from tests.ros.ros_domain import ros_domain
+from tests.support import ROS_DOMAINS, node_env
 
 REPO = Path(__file__).resolve().parents[2]
 DOMAINS = {"test_sigint_gives_a_complete_bag_with_every_message": 185,
            "test_sigkill_then_repair_recovers_every_closed_chunk": 186,
            "test_a_full_disk_stops_the_recorder_cleanly_keeping_what_it_wrote": 187,
            "test_weights_of_other_orders_or_malformed_are_not_recorded": 189}
-DOMAIN_UNWRITABLE = 188
+DOMAIN_UNWRITABLE = ROS_DOMAINS.new()
 TIMEOUT = 30.0
 CHUNK_PERIOD = 0.2  # [s] the recorder's chunk_period here
 PERIOD_NS = 100_000  # stamps of the published ticks: 10 kHz
@@ -90,10 +96,8 @@ def _start_recorder(out: Path, limit_bytes: int | None = None,
              if limit_bytes else
              "import runpy; runpy.run_module('gear_whine_ros.recorder_node', "
              "run_name='__main__')")
-    env = {**os.environ, "ROS_DOMAIN_ID": str(domain) if domain is not None
-           else os.environ["ROS_DOMAIN_ID"],  # the context fixture's
-           "PYTHONPATH": str(REPO),
-           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    env = node_env(domain if domain is not None
+                   else int(os.environ["ROS_DOMAIN_ID"]))  # the context fixture's
     return subprocess.Popen(
         [sys.executable, "-c", start, "--ros-args",
          "-p", f"output:={out}", "-p", f"chunk_period:={CHUNK_PERIOD}", *args],

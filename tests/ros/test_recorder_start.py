@@ -8,7 +8,6 @@ only that process, by its PID.
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -18,20 +17,20 @@ from pathlib import Path
 import pytest
 from std_msgs.msg import Float64MultiArray
 
+from gear_whine_ros.contract.topics import FXLMS_COEFFICIENTS, RECORD_BLOCK, RECORDER_PROGRESS
 from gear_whine_ros.ros.runtime import qos
-from gear_whine_ros.topics import FXLMS_COEFFICIENTS, RECORD_BLOCK, RECORDER_PROGRESS
 from tests.ros.processes import stop
 from tests.ros.ros_domain import ros_domain
+from tests.support import ROS_DOMAINS, node_env
 
 REPO = Path(__file__).resolve().parents[2]
-DOMAINS = {False: 193, True: 194}  # by the recorder's `fxlms`
+DOMAINS = {False: ROS_DOMAINS.new(), True: ROS_DOMAINS.new()}  # by the recorder's `fxlms`
 TIMEOUT = 60.0  # [s] bound of every wait here (a cold start compiles first)
 WITHOUT = 2.0  # [s] a recorder that waits for weights stays silent this long at least
 
 
 def _start(out: Path, domain: int, fxlms: bool) -> subprocess.Popen:
-    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "PYTHONPATH": str(REPO),
-           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    env = node_env(domain)
     return subprocess.Popen(
         [sys.executable, "-m", "gear_whine_ros.recorder_node", "--ros-args",
          "-p", f"output:={out}", "-p", f"fxlms:={str(fxlms).lower()}"],

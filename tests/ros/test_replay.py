@@ -7,7 +7,6 @@ Each replay runs on its own ROS domain; the test stops only the processes it sta
 from __future__ import annotations
 
 import json
-import os
 import signal
 import struct
 import subprocess
@@ -22,13 +21,14 @@ from mcap_ros2.writer import Writer as McapRos2Writer
 
 from gear_whine_ros.bag.bag_reader import read_bag
 from gear_whine_ros.bag.rig_bag import TYPESTORE
+from gear_whine_ros.offline.simulate import simulate
 from gear_whine_ros.physics.parameters import RigParameters
-from gear_whine_ros.replay_plan import ReplayOptions, plan
-from gear_whine_ros.simulate import simulate
+from gear_whine_ros.rig.replay_plan import ReplayOptions, plan
+from tests.support import ROS_DOMAINS, node_env
 
 REPO = Path(__file__).resolve().parents[2]
 LISTENER = Path(__file__).with_name("bag_listener.py")
-DOMAIN_REPLAY, DOMAIN_STANDARD, DOMAIN_LOOP = 182, 183, 184
+DOMAIN_REPLAY, DOMAIN_STANDARD, DOMAIN_LOOP = (ROS_DOMAINS.new() for _ in range(3))
 TIMEOUT = 90.0  # [s] bound of every process of these tests
 TOPICS = {"/rig/encoder": "sensor_msgs/msg/JointState",
           "/rig/gear_bearing/imu": "sensor_msgs/msg/Imu"}
@@ -50,8 +50,7 @@ def _same(received: list[str], recorded: list[bytes]) -> bool:
 
 
 def _env(domain: int) -> dict[str, str]:
-    return {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE":
-            "LOCALHOST", "PYTHONPATH": str(REPO)}
+    return node_env(domain)
 
 
 def _replay_into_listener(bag: Path, out: Path, domain: int, topics: dict[str, str],

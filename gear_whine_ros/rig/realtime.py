@@ -1,0 +1,248 @@
+"""Real-time mode without ROS: the latest commands, timing statistics, the loop's setup.
+
+In real time the plant never waits: each control period (a block of samples, or one
+tick with samples transport) it applies the latest command of every source. A command
+older than the allowed age is stale: the torque ripple then fades to zero over the
+fade time (a ripple computed for another phase of the mesh would excite rather than
+cancel), the steady torque is held (the speed loop's last word is the safest torque
+there is). Both are reported once, and again when fresh.
+
+Timing of a block, due one period P after the previous one was due: its *lateness*
+(jitter) is start - due; it is *late* (misses its deadline) when it finishes after the
+next block is due (due + P), and the schedule then restarts from its finish (no burst
+of late blocks to catch up: simulation time runs slower than the wall clock instead).
+A command's *age* is the block being integrated minus the block the command answered
+minus one, in blocks: 0 when it came in time for the next block, >= 1 when it missed
+its block (counted). The *latency* is the wall time from publishing a block's samples
+to receiving its answer.
+
+`realtime_process` gives the pacing loop the machine's help where it is permitted:
+SCHED_FIFO, a CPU of its own, no garbage collection while it runs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import gc
+import math
+import os
+from array import array
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from gear_whine_ros.rig.command_gate import usable
+
+
+@dataclass
+class _Latest:
+    required: bool
+    value: Any  # a number, or an object command (held and faded, not summed)
+    stamp: int | None = None  # ns of the tick the command answers
+    stale: bool = False  # as last reported (a source is not reported before its first)
+    fade: float = 1.0  # the scale of the next apply
+    applied_fade: float = 1.0  # the scale the last apply used
+    fading: bool = False  # stale at the last apply
+
+
+class LatestCommands:
+    """The latest command per source, aged against the tick being applied."""
+
+    def __init__(self, required: dict[str, float], optional: tuple[str, ...],
+                 max_age_ns: int, fade_ticks: float) -> None:
+        if max_age_ns <= 0 or not fade_ticks >= 1:
+            raise ValueError("max_age_ns must be > 0 and fade_ticks >= 1")
+        self.sources = {n: _Latest(True, float(v)) for n, v in required.items()}
+        self.sources.update({n: _Latest(False, 0.0) for n in optional})
+        self.max_age_ns = max_age_ns
+        self.fade_step = 1.0 / fade_ticks
+        self.messages: list[str] = []
+        self.invalid = 0
+
+    def offer(self, name: str, stamp_ns: int, value: Any) -> bool:
+        """A command arrived; True if it is newer than the one held."""
+        src = self.sources.get(name)
+        if src is None or (src.stamp is not None and stamp_ns <= src.stamp):
+            return False
+        if not usable(value):
+            self.invalid += 1
+            if self.invalid == 1:
+                self.messages.append(f"{name}: non-finite command ignored (reported once)")
+            return False
+        src.value = float(value) if isinstance(value, float | int) else value
+        src.stamp = stamp_ns
+        return True
+
+    def apply(self, tick_ns: int) -> float:
+        """The total numeric command for the tick at `tick_ns`; marks and fades stale
+        sources (object commands: `held` and `gain`)."""
+        total = 0.0
+        for name, src in self.sources.items():
+            stale = src.stamp is None or tick_ns - src.stamp > self.max_age_ns
+            if src.stamp is not None and stale != src.stale:
+                self.messages.append(self._news(name, src, stale))
+                src.stale = stale
+            src.fading = stale
+            if not src.required:  # from the full value down: no step when it turns stale
+                src.applied_fade = src.fade if stale else 1.0
+                src.fade = max(src.applied_fade - self.fade_step, 0.0) if stale else 1.0
+            if isinstance(src.value, float):
+                total += src.value * (1.0 if src.required else src.applied_fade)
+        return total
+
+    def fading(self, name: str) -> bool:
+        """The source was stale at the last apply (an optional one's ripple fading)."""
+        return self.sources[name].fading
+
+    def held(self, name: str) -> Any:
+        """The latest command of a source (its initial value before the first)."""
+        return self.sources[name].value
+
+    def gain(self, name: str) -> float:
+        """The scale the last apply used: 1 while fresh, falling once stale."""
+        src = self.sources[name]
+        return 1.0 if src.required else src.applied_fade
+
+    def _news(self, name: str, src: _Latest, stale: bool) -> str:
+        if not stale:
+            return f"{name}: commands fresh again"
+        held = "holding it" if src.required else "its ripple fades to zero"
+        return f"{name}: no command for {self.max_age_ns / 1e6:g} ms, {held}"
+
+    def age_ticks(self, name: str, tick_ns: int, period_ns: int) -> float:
+        """Age of the held command of `name` [ticks]; nan before the first."""
+        stamp = self.sources[name].stamp
+        return math.nan if stamp is None else (tick_ns - stamp) / period_ns
+
+    def take_messages(self) -> list[str]:
+        out, self.messages = self.messages, []
+        return out
+
+
+def _percentile(values: array, q: float) -> float:
+    return float(np.percentile(np.frombuffer(values, dtype=np.float64), q)) if values else math.nan
+
+
+class TimingStats:
+    """Late blocks, lateness, command age and latency of a real-time run."""
+
+    def __init__(self, period: float) -> None:
+        self.period = period  # [s] of a block
+        self.lateness = array("d")  # [s] per block
+        self.work = array("d")  # [s] per block: its own computing and publishing
+        self.misses = 0
+        self.ages = array("d")  # [blocks] per block, the oldest command's age when applied
+        self.late = 0  # blocks integrated with a command that missed its block
+        self.latency = array("d")  # [s] per answer received
+        self._marks = (0, 0, 0, 0, 0)  # where the current window starts (window())
+
+    def tick(self, due: float, start: float, finish: float, age: float) -> None:
+        self.lateness.append(start - due)
+        self.work.append(finish - start)
+        if finish > due + self.period:
+            self.misses += 1
+        if math.isfinite(age):
+            self.ages.append(age)
+            if age >= 1.0:
+                self.late += 1
+
+    def answer(self, latency: float) -> None:
+        self.latency.append(latency)
+
+    def window(self) -> dict[str, float]:
+        """The summary of the blocks and answers since the previous call (the counts of
+        late blocks and commands: since the start)."""
+        lateness, ages, latency, misses, late = self._marks
+        part = TimingStats(self.period)
+        part.lateness = self.lateness[lateness:]
+        part.work = self.work[lateness:]
+        part.ages = self.ages[ages:]
+        part.latency = self.latency[latency:]
+        part.misses, part.late = self.misses - misses, self.late - late
+        self._marks = (len(self.lateness), len(self.ages), len(self.latency), self.misses,
+                       self.late)
+        return {**part.summary(), "deadline_misses": float(self.misses),
+                "late_commands": float(self.late)}
+
+    def summary(self) -> dict[str, float]:
+        n = len(self.lateness)
+        return {
+            "blocks": float(n),
+            "deadline_misses": float(self.misses),
+            "miss_fraction": self.misses / n if n else math.nan,
+            "jitter_p50_us": _percentile(self.lateness, 50) * 1e6,
+            "jitter_p99_us": _percentile(self.lateness, 99) * 1e6,
+            "jitter_max_us": (max(self.lateness) if n else math.nan) * 1e6,
+            "block_work_p50_us": _percentile(self.work, 50) * 1e6,
+            "block_work_p99_us": _percentile(self.work, 99) * 1e6,
+            "command_age_p50_blocks": _percentile(self.ages, 50),
+            "command_age_p99_blocks": _percentile(self.ages, 99),
+            "late_commands": float(self.late),
+            "late_command_fraction": self.late / len(self.ages) if self.ages else math.nan,
+            "latency_p50_us": _percentile(self.latency, 50) * 1e6,
+            "latency_p99_us": _percentile(self.latency, 99) * 1e6,
+        }
+
+
+def format_timing(s: dict[str, float]) -> str:
+    """The realtime summary the plant prints at shutdown."""
+    return (f"realtime: {s['blocks']:.0f} blocks, {s['deadline_misses']:.0f} late "
+            f"({100 * s['miss_fraction']:.3f} %), jitter p50/p99/max "
+            f"{s['jitter_p50_us']:.0f}/{s['jitter_p99_us']:.0f}/{s['jitter_max_us']:.0f} us, "
+            f"block work p50/p99 {s['block_work_p50_us']:.0f}/{s['block_work_p99_us']:.0f} us"
+            f", command age p50/p99 {s['command_age_p50_blocks']:.1f}/"
+            f"{s['command_age_p99_blocks']:.1f} blocks ({s['late_commands']:.0f} late), "
+            f"sensor-to-command latency p50/p99 "
+            f"{s['latency_p50_us']:.0f}/{s['latency_p99_us']:.0f} us")
+
+
+def realtime_process(priority: int, cpu: int) -> list[str]:
+    """SCHED_FIFO at `priority` (0: no change) and pinned to `cpu` (-1: the highest CPU
+    it may use, -2: not pinned), for every thread of the process: the DDS threads that
+    take a publish's locks too, else one of them preempted by another process holds up
+    the loop (a priority inversion). What could not be done, one sentence each."""
+    said = []
+    threads = _threads()
+    if cpu != -2:
+        try:
+            allowed = sorted(os.sched_getaffinity(0))
+            target = allowed[-1] if cpu == -1 else cpu
+            if target not in allowed:
+                said.append(f"no CPU affinity: CPU {target} is not one of {allowed}")
+            elif len(allowed) > 1:
+                for tid in threads:
+                    os.sched_setaffinity(tid, {target})
+        except (AttributeError, OSError) as exc:
+            said.append(f"no CPU affinity ({exc})")
+    if priority:
+        try:
+            for tid in threads:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+        except (AttributeError, OSError) as exc:
+            said.append(f"no real-time priority ({exc}; needs root or CAP_SYS_NICE): blocks "
+                        "may be late when the other nodes compete for the CPU")
+    return said
+
+
+def _threads() -> list[int]:
+    """The ids of this process's threads (Linux), else just the calling one."""
+    try:
+        return [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]
+
+
+@contextlib.contextmanager
+def no_garbage_collection() -> Iterator[None]:
+    """The objects so far frozen and the collector off: a collection pauses for
+    milliseconds, longer than a block. The loop allocates little; it runs again after."""
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
+        gc.unfreeze()

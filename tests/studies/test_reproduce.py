@@ -1,0 +1,83 @@
+"""The study end to end: report, tables, figures and bags, from one command."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from gear_whine_ros.cli.main import main as cli_main
+from gear_whine_ros.core.errors import InputFileError
+from gear_whine_ros.studies.reproduce import RUNS, report, run_study
+
+pytestmark = pytest.mark.slow  # the paper's whole study
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory: pytest.TempPathFactory):
+    out = tmp_path_factory.mktemp("study") / "out"
+    return run_study(out, log=lambda *_: None), out
+
+
+def test_study_writes_bags_tables_and_figures(study) -> None:
+    s, out = study
+    assert sorted(p.name for p in (out / "bags").iterdir()) == sorted((*RUNS, "blocks"))
+    assert sorted(p.name for p in (out / "bags" / "blocks").iterdir()) == sorted(RUNS)
+    assert len(list((out / "secondary_paths").glob("secondary_path_harmonic_*.csv"))) == 3
+    assert len(list((out / "secondary_paths").glob("*.csv"))) == 6
+    for run in ("A", "B", "C"):
+        assert (out / "figures" / run / "psd.png").stat().st_size > 10_000
+    assert all(abs(db) < 1.0 and abs(deg) < 10.0 for _, _, db, deg in s.dwell_check)
+
+
+def test_report_table_and_the_paper_findings(study) -> None:
+    s, _ = study
+    text = report(s)
+    assert "| drive-shaft LOA y_g'' |" in text
+    # Finding by finding (the paper's findings 1-11, in the report's order), the verdict.
+    verdicts = [line.split("**")[1] for line in text.splitlines()
+                if re.match(r"\d+\. \*", line)]
+    assert verdicts == ["Agrees.", "Agrees in part.", "Disagrees.", "Disagrees.", "Agrees.",
+                        "Agrees in part.", "Agrees in part.", "Agrees.", "Agrees.", "Agrees.",
+                        "Agrees."]
+    # The headline results, with margin: B removes y_g'' at orders 1-3, C helps y_g'' and
+    # A does not, nothing moves the PLOA vibration or the friction loss much.
+    assert min(s.attenuation("B", "y_g_ddot")) > 30
+    assert min(s.attenuation("C", "y_g_ddot")) > 5
+    assert max(s.attenuation("A", "y_g_ddot")) < 6
+    for run in ("A", "B", "C"):
+        assert abs(max(s.attenuation(run, "x_g_ddot"), key=abs)) < 3
+        assert abs(s.change(run, "friction_loss_mean")) < 2
+
+
+def test_reproduce_refuses_a_used_directory(tmp_path: Path, capsys) -> None:
+    (tmp_path / "x").write_text("keep me")
+    with pytest.raises(InputFileError, match="not empty"):
+        run_study(tmp_path, log=lambda *_: None)
+    assert cli_main(["reproduce", "--out", str(tmp_path)]) == 2
+    assert "not empty" in capsys.readouterr().err
+
+
+def test_report_compares_the_transports(study) -> None:
+    s, _ = study
+    text = report(s)
+    assert "## Samples against blocks transport" in text
+    assert "{" not in text  # every placeholder filled
+    c = s.transports
+    for run in ("A", "B", "C"):
+        for transport in ("samples", "blocks"):
+            # Both transports remove the own error's orders (beyond 40 dB: "removed",
+            # the report's measure) and converge near the design's 2 / kappa ln 10 = 0.23 s.
+            assert min(c.attenuation[run, transport]) > 40, (run, transport)
+            assert 0.15 < c.convergence[run, transport] < 0.35, (run, transport)
+        assert f"| {run} | `" in text
+
+
+def test_report_goes_beyond_the_paper_with_the_realistic_rig(study) -> None:
+    s, _ = study
+    text = report(s)
+    assert "## Beyond the paper: a realistic rig" in text
+    assert "| B | `y_g_ddot` | >=" in text  # B's whine down to the accelerometers' floor
+    att, _ = s.beyond.attenuation("preset", "B", "y_g_ddot")
+    assert all(att >= 10.0)
