@@ -38,7 +38,6 @@ topic sink the states change nothing.
 
 from __future__ import annotations
 
-import math
 import sys
 from dataclasses import dataclass
 
@@ -58,13 +57,14 @@ from gear_whine_ros.contract.topics import (
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
 from gear_whine_ros.control.observer import Observer
 from gear_whine_ros.control.secondary_path import command_path_mismatch, load_secondary_path
-from gear_whine_ros.core.errors import GearWhineError, ParameterError
+from gear_whine_ros.core.errors import GearWhineError
 from gear_whine_ros.core.resources import secondary_path_file
 from gear_whine_ros.drive.drive_options import DriveOptions
 from gear_whine_ros.drive.lifecycle import ACTIVE, INACTIVE, UNCONFIGURED
 from gear_whine_ros.offline.closed_loop import ERROR_COLUMNS
 from gear_whine_ros.physics.motor import HarmonicRipple
 from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.rig.fxlms_options import FxlmsNodeOptions
 from gear_whine_ros.rig.health import ControllerState, Health, drive_health, fxlms_health
 from gear_whine_ros.rig.transport import (
     COEFFICIENT_COLUMNS,
@@ -80,7 +80,7 @@ from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.diagnostics import DiagnosticsPublisher
 from gear_whine_ros.ros.messages import message_class
-from gear_whine_ros.ros.parameters import declare, declare_value
+from gear_whine_ros.ros.parameters import declare
 from gear_whine_ros.ros.runtime import qos, run_node
 from gear_whine_ros.ros.torque_sinks import CanDriveSink, TopicSink, TorqueSink, make_sink
 from gear_whine_ros.ros.wire import MessageReader
@@ -107,27 +107,10 @@ class FxlmsNode(LifecycleNode):
         rig = declare(self, RigParameters)
         config = declare(self, FxlmsConfig)
         self.transport = declare(self, Transport)
-        table = declare_value(self, "secondary_path", "", "secondary-path table CSV (empty: "
-                              "the shipped one of the error signal)")
-        self.control_start = declare_value(self, "control_start", 0.5, "time of the stamps "
-                                           "at which the controller switches on [s]")
-        observer = declare_value(self, "observer", False, "adapt on the predicted error "
-                                 "(recorded error + the table's response to the ripple): "
-                                 "for a replayed bag whose plant does not react")
-        self.weights_every = declare_value(self, "weights_every", 10,
-                                           "publish /fxlms/weights every N ticks")
-        autostart = declare_value(self, "autostart", False, "configure and activate at "
-                                  "start (a CAN drive follows the managed-node states; "
-                                  "gear-whine rig and the launch file set it)")
-        if not isinstance(autostart, bool):
-            raise ParameterError(f"parameter 'autostart' = {autostart!r} must be true or "
-                                 "false")
-        if not (isinstance(self.weights_every, int) and self.weights_every >= 1):
-            raise ParameterError(f"parameter 'weights_every' = {self.weights_every!r} must "
-                                 "be an integer >= 1")
-        if not math.isfinite(self.control_start) or self.control_start < 0:
-            raise ParameterError(f"parameter 'control_start' = {self.control_start!r} must "
-                                 "be finite and >= 0 s")
+        options = declare(self, FxlmsNodeOptions)
+        table, observer, autostart = (options.secondary_path, options.observer,
+                                      options.autostart)
+        self.control_start, self.weights_every = options.control_start, options.weights_every
         self.period = rig.sensor_period
         self.enable_tick = round(self.control_start / self.period)
         path = load_secondary_path(table or secondary_path_file(config.error_signal,

@@ -28,7 +28,6 @@ one line, keeping the closed chunks.
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from collections import deque
@@ -49,10 +48,11 @@ from gear_whine_ros.contract.topics import (
     RIPPLE_COEFFICIENTS,
 )
 from gear_whine_ros.control.fxlms import weight_fields
-from gear_whine_ros.core.errors import InputFileError, ParameterError
+from gear_whine_ros.core.errors import InputFileError
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.rig.health import Health, recording_health
+from gear_whine_ros.rig.recorder_options import RecorderOptions
 from gear_whine_ros.rig.transport import (
     COEFFICIENT_COLUMNS,
     ORDER_ROWS,
@@ -66,7 +66,7 @@ from gear_whine_ros.rig.transport import (
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.diagnostics import DiagnosticsPublisher
-from gear_whine_ros.ros.parameters import declare, declare_value
+from gear_whine_ros.ros.parameters import declare
 from gear_whine_ros.ros.runtime import qos, run_node
 from gear_whine_ros.ros.taps import Taps
 
@@ -87,26 +87,11 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("recorder_node", **kwargs)
-        output = declare_value(self, "output", "", "bag directory to create (must not exist)")
-        if not isinstance(output, str) or not output:
-            raise ParameterError("parameter 'output' must name the bag directory to create")
-        self.chunk_period = declare_value(
-            self, "chunk_period", 1.0,
-            "[s] longest time between closed MCAP chunks: what a killed recorder can lose")
-        if not (isinstance(self.chunk_period, float) and math.isfinite(self.chunk_period)
-                and self.chunk_period > 0.0):
-            raise ParameterError(f"parameter 'chunk_period' = {self.chunk_period!r} must be a "
-                                 "finite number of seconds > 0")
+        options = declare(self, RecorderOptions)
+        output, self.chunk_period, self.fxlms = (options.output, options.chunk_period,
+                                                 options.fxlms)
         self.transport = declare(self, Transport)
-        rate = declare_value(self, "sensor_rate", RigParameters().sensor_rate,
-                             "sensor rate [Hz] (the rig's): the ticks whose weights are "
-                             "recorded")
-        self.period_ns = RigParameters(sensor_rate=float(rate)).sensor_period * 1e9
-        self.fxlms = declare_value(self, "fxlms", True, "an FxLMS node sends weights: "
-                                   "announce /recorder/progress (the plant waits for it) "
-                                   "only once their publisher is matched")
-        if not isinstance(self.fxlms, bool):
-            raise ParameterError(f"parameter 'fxlms' = {self.fxlms!r} must be true or false")
+        self.period_ns = RigParameters(sensor_rate=options.sensor_rate).sensor_period * 1e9
         self.writer = RigBagWriter(output, extra_topics=(RIG_TIMING, DIAGNOSTICS))
         self.assembler = TickAssembler(hold_ns=round(HOLD * 1e9),
                                        period_ns=round(self.period_ns))

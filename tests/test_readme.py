@@ -17,7 +17,9 @@ from gear_whine_ros.physics.inverter import InverterParameters
 from gear_whine_ros.physics.parameters import parameter_table
 from gear_whine_ros.physics.sensors import SensorParameters
 from gear_whine_ros.rig.foxglove_bridge import FoxgloveOptions
+from gear_whine_ros.rig.fxlms_options import FxlmsNodeOptions
 from gear_whine_ros.rig.plant_options import PlantOptions
+from gear_whine_ros.rig.recorder_options import RecorderOptions
 from gear_whine_ros.rig.transport import Transport, layouts_markdown_table
 
 REPO = Path(__file__).resolve().parents[1]
@@ -66,6 +68,8 @@ def test_node_option_tables_are_current() -> None:
     assert _block("transport-options") == parameter_table(Transport)
     assert _block("drive-options") == parameter_table(DriveOptions)
     assert _block("foxglove-options") == parameter_table(FoxgloveOptions)
+    assert _block("fxlms-options") == parameter_table(FxlmsNodeOptions)
+    assert _block("recorder-options") == parameter_table(RecorderOptions)
 
 
 def test_the_generated_tables_live_where_they_are_read() -> None:

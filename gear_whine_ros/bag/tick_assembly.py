@@ -17,9 +17,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from gear_whine_ros.bag.rig_bag import TickBatch
+from gear_whine_ros.contract.topics import (
+    ENCODER,
+    GEAR_ANGULAR_ACCEL,
+    GEAR_BEARING_IMU,
+    MESH,
+    PINION_ANGULAR_ACCEL,
+    PINION_BEARING_IMU,
+)
 from gear_whine_ros.physics import kernel as kn
-
-MESH = slice(kn.O_MESH, kn.N_OUT)
+from gear_whine_ros.physics.row_fields import ROW_FIELDS, columns
 
 
 @dataclass(frozen=True)
@@ -42,16 +49,16 @@ def tick_batch(stamps: np.ndarray, rows: np.ndarray, steady: np.ndarray, ripple:
     """The bag's messages of ticks from the kernel's rows (physics.kernel.sample_period)."""
     return TickBatch(
         time_ns=stamps,
-        position=rows[:, kn.O_POS : kn.O_POS + 4],
-        velocity=rows[:, kn.O_VEL : kn.O_VEL + 4],
-        gear_bearing_accel=rows[:, kn.O_ACC : kn.O_ACC + 2],
-        pinion_bearing_accel=rows[:, kn.O_ACC + 2 : kn.O_ACC + 4],
-        gear_angular_accel=rows[:, kn.O_ALPHA + 1],
-        pinion_angular_accel=rows[:, kn.O_ALPHA + 2],
+        position=rows[:, ROW_FIELDS[ENCODER.name][0].columns],
+        velocity=rows[:, ROW_FIELDS[ENCODER.name][1].columns],
+        gear_bearing_accel=rows[:, columns(GEAR_BEARING_IMU.name)],
+        pinion_bearing_accel=rows[:, columns(PINION_BEARING_IMU.name)],
+        gear_angular_accel=rows[:, columns(GEAR_ANGULAR_ACCEL.name)[0]],
+        pinion_angular_accel=rows[:, columns(PINION_ANGULAR_ACCEL.name)[0]],
         steady_torque=steady,
         torque_ripple=ripple,
         drive_torque=drive,
-        mesh=rows[:, MESH],
+        mesh=rows[:, columns(MESH.name)],
         weights=weights,
         weights_time_ns=weights_stamps,
     )

@@ -92,14 +92,15 @@ def check(f: dataclasses.Field, value: Any) -> None:
 
 
 def parameter_table(cls: type) -> str:
-    """Markdown table of every parameter of `cls` (fields made with _spec): name, default,
+    """Markdown table of every parameter of `cls` (fields made with spec): name, default,
     unit, range, description, source."""
     rows = ["| parameter | default | unit | allowed | description | source |",
             "|---|---|---|---|---|---|"]
     for f in dataclasses.fields(cls):
         m = f.metadata
         default = f"`{f.default!r}`" if f.default != "" else "(empty)"
-        rows.append(f"| `{f.name}` | {default} | {m['unit']} | {allowed(m)} | "
+        kinds = "true, false" if isinstance(f.default, bool) else allowed(m)
+        rows.append(f"| `{f.name}` | {default} | {m['unit']} | {kinds} | "
                     f"{m['description']} | {m['source']} |")
     return "\n".join(rows)
 

@@ -71,16 +71,14 @@ class NodeSpec:
         return frozenset(names)
 
 
-FXLMS_NODE_OPTIONS = frozenset({"secondary_path", "control_start", "weights_every", "observer",
-                                "autostart"})
+FXLMS_NODE_OPTIONS = "rig.fxlms_options:FxlmsNodeOptions"
 RECORDER = NodeSpec("recorder_node", "gear_whine_ros.recorder_node",
-                    frozenset({"output", "chunk_period", "sensor_rate", "fxlms"}),
-                    (TRANSPORT,))
+                    classes=("rig.recorder_options:RecorderOptions", TRANSPORT))
 PID = NodeSpec("pid_node", "gear_whine_ros.pid_node",
                classes=(RIG, "control.pid:PidGains", TRANSPORT))
-FXLMS = NodeSpec("fxlms_node", "gear_whine_ros.fxlms_node", FXLMS_NODE_OPTIONS,
-                 (RIG, "control.fxlms:FxlmsConfig", TRANSPORT),
-                 (("drive.", "drive.drive_options:DriveOptions"),))
+FXLMS = NodeSpec("fxlms_node", "gear_whine_ros.fxlms_node",
+                 classes=(RIG, "control.fxlms:FxlmsConfig", TRANSPORT, FXLMS_NODE_OPTIONS),
+                 prefixed=(("drive.", "drive.drive_options:DriveOptions"),))
 PLANT = NodeSpec("plant_node", "gear_whine_ros.plant_node",
                  classes=(RIG, "rig.plant_options:PlantOptions", TRANSPORT,
                           "physics.sensors:SensorParameters",
@@ -251,5 +249,5 @@ def validate(controller: str, params: dict[str, dict[str, Any]]) -> GraphSetup:
         if "harmonics" in values:
             values["harmonics"] = tuple(values["harmonics"])
         fxlms = FxlmsConfig(**values)
-    extra = {k: v for k, v in params["fxlms_node"].items() if k in FXLMS_NODE_OPTIONS}
+    extra = {k: v for k, v in params["fxlms_node"].items() if k in _fields(FXLMS_NODE_OPTIONS)}
     return GraphSetup(rig, options, transport, gains, fxlms, extra, sensors, inverter)

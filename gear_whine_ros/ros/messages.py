@@ -34,9 +34,10 @@ from gear_whine_ros.contract.topics import (
     PINION_BEARING_IMU,
     STEADY_TORQUE,
     TORQUE_RIPPLE,
+    TopicSpec,
     layout_label,
 )
-from gear_whine_ros.physics import kernel as kn
+from gear_whine_ros.physics.row_fields import ROW_FIELDS, columns
 
 _CLASSES = {f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}": cls
             for cls in (AccelStamped, WrenchStamped, Imu, JointState, Float64MultiArray, Int64,
@@ -105,18 +106,23 @@ def sensor_messages(row: np.ndarray, time_ns: int) -> dict[str, object]:
     joints.header.stamp = stamp(time_ns)
     joints.header.frame_id = ENCODER.frame_id
     joints.name = list(JOINT_NAMES)
-    joints.position = row[kn.O_POS : kn.O_POS + 4].tolist()
-    joints.velocity = row[kn.O_VEL : kn.O_VEL + 4].tolist()
-    acc = row[kn.O_ACC : kn.O_ACC + 4]
+    joints.position, joints.velocity = (row[f.columns].tolist()
+                                        for f in ROW_FIELDS[ENCODER.name])
+
+    def values(spec: TopicSpec) -> list[float]:
+        return row[columns(spec.name)].tolist()
+
     return {
         ENCODER.name: joints,
-        GEAR_BEARING_IMU.name: _imu(time_ns, GEAR_BEARING_IMU.frame_id, acc[0], acc[1]),
-        PINION_BEARING_IMU.name: _imu(time_ns, PINION_BEARING_IMU.frame_id, acc[2], acc[3]),
+        GEAR_BEARING_IMU.name: _imu(time_ns, GEAR_BEARING_IMU.frame_id,
+                                    *values(GEAR_BEARING_IMU)),
+        PINION_BEARING_IMU.name: _imu(time_ns, PINION_BEARING_IMU.frame_id,
+                                      *values(PINION_BEARING_IMU)),
         GEAR_ANGULAR_ACCEL.name: _accel(time_ns, GEAR_ANGULAR_ACCEL.frame_id,
-                                        row[kn.O_ALPHA + 1]),
+                                        *values(GEAR_ANGULAR_ACCEL)),
         PINION_ANGULAR_ACCEL.name: _accel(time_ns, PINION_ANGULAR_ACCEL.frame_id,
-                                          row[kn.O_ALPHA + 2]),
-        MESH.name: labelled_array(MESH_FIELDS, row[kn.O_MESH : kn.N_OUT]),
+                                          *values(PINION_ANGULAR_ACCEL)),
+        MESH.name: labelled_array(MESH_FIELDS, np.asarray(values(MESH))),
     }
 
 

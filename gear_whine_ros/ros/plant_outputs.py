@@ -4,7 +4,7 @@
 * /rig/record_block (the samples and the torques applied from each on): the
   recorder's input in every transport, one message per RECORD_BATCH of simulated time
   (whole blocks), sent once the commands answering its last block are known.
-* The per-sample topics (topics.SENSOR_TOPICS and /drive/torque; with blocks also
+* The per-sample topics (physics.row_fields.SENSOR_TOPICS and /drive/torque; with blocks also
   /drive/torque_ripple, which no controller publishes then): every tick with samples
   transport, at the monitor rate (a block's last sample) with blocks; each only while
   somebody subscribes to it (the count is refreshed every REFRESH s), so an unwatched
@@ -30,11 +30,12 @@ from gear_whine_ros.contract.topics import (
     TOPICS_BY_NAME,
     TORQUE_RIPPLE,
 )
+from gear_whine_ros.physics.row_fields import SENSOR_TOPICS
 from gear_whine_ros.rig.transport import RECORD_COLUMNS, SAMPLE_ROWS, SENSOR_COLUMNS
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.block_wire import BlockWire
 from gear_whine_ros.ros.runtime import qos
-from gear_whine_ros.ros.wire import SENSOR_TOPICS, TickWire
+from gear_whine_ros.ros.wire import TickWire
 
 REFRESH = 0.2  # [s] wall clock between re-counts of a per-sample topic's subscribers
 # [s] of simulated time per record message: at 10 kHz 100 ticks, every 5th block of 20;

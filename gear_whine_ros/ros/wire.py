@@ -20,20 +20,15 @@ from rclpy.serialization import deserialize_message
 from gear_whine_ros.bag.rig_bag import CdrTemplate, topic_template
 from gear_whine_ros.contract.topics import (
     DRIVE_TORQUE,
-    ENCODER,
-    GEAR_ANGULAR_ACCEL,
-    GEAR_BEARING_IMU,
     JOINT_NAMES,
-    MESH,
     MESH_FIELDS,
-    PINION_ANGULAR_ACCEL,
-    PINION_BEARING_IMU,
     STEADY_TORQUE,
     TOPICS_BY_NAME,
     TORQUE_RIPPLE,
     TopicSpec,
 )
 from gear_whine_ros.physics import kernel as kn
+from gear_whine_ros.physics.row_fields import ROW_FIELDS
 from gear_whine_ros.ros.messages import message_class, stamp_ns
 
 _STAMP = struct.Struct("<iI")
@@ -41,18 +36,6 @@ _STAMP = struct.Struct("<iI")
 # encapsulation header come header.stamp.sec (int32) and .nanosec (uint32).
 HEADER_STAMP_OFFSET = 4
 
-# Which columns of a kernel output row go into which message field, per sensor topic.
-_ROW_FIELDS: dict[str, tuple[tuple[str, int, int], ...]] = {
-    ENCODER.name: (("position", kn.O_POS, 4), ("velocity", kn.O_VEL, 4)),
-    GEAR_BEARING_IMU.name: (("linear_acceleration.x", kn.O_ACC, 1),
-                            ("linear_acceleration.y", kn.O_ACC + 1, 1)),
-    PINION_BEARING_IMU.name: (("linear_acceleration.x", kn.O_ACC + 2, 1),
-                              ("linear_acceleration.y", kn.O_ACC + 3, 1)),
-    GEAR_ANGULAR_ACCEL.name: (("accel.angular.z", kn.O_ALPHA + 1, 1),),
-    PINION_ANGULAR_ACCEL.name: (("accel.angular.z", kn.O_ALPHA + 2, 1),),
-    MESH.name: (("data", kn.O_MESH, kn.N_OUT - kn.O_MESH),),
-}
-SENSOR_TOPICS: tuple[str, ...] = tuple(_ROW_FIELDS)
 
 
 class _Patch:
@@ -81,12 +64,12 @@ class TickWire:
             raise ValueError(f"mesh_fields: need {kn.N_OUT - kn.O_MESH} names, "
                              f"got {len(mesh_fields)}")
         self._sensors = {name: _Patch(topic_template(TOPICS_BY_NAME[name], mesh_fields), fields)
-                         for name, fields in _ROW_FIELDS.items()}
+                         for name, fields in ROW_FIELDS.items()}
         self._torques = {spec.name: _Patch(topic_template(spec), (("wrench.torque.z", 0, 1),))
                          for spec in (STEADY_TORQUE, TORQUE_RIPPLE, DRIVE_TORQUE)}
 
     def sensor(self, topic: str, stamp_ns: int, row: Sequence[float]) -> bytes:
-        """The message of a sensor topic (SENSOR_TOPICS) from a kernel output row."""
+        """The message of a sensor topic (row_fields.SENSOR_TOPICS) from a kernel output row."""
         return self._sensors[topic].encode(stamp_ns, row)
 
     def torque(self, topic: str, stamp_ns: int, value: float) -> bytes:
