@@ -16,7 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gear_whine_ros.bag.rig_bag import RigBagWriter, TickBatch, read_rig_bag
+from gear_whine_ros.bag.rig_bag import RigBagWriter
+from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
+from gear_whine_ros.bag.tick_batch import TickBatch
 from gear_whine_ros.contract.topics import MESH_FIELDS
 
 WEIGHT_FIELDS = tuple(f"w{k}" for k in range(6))

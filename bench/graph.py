@@ -28,7 +28,7 @@ import tempfile
 from importlib import metadata
 from pathlib import Path
 
-from gear_whine_ros.bag.rig_bag import read_rig_bag
+from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.core.errors import GearWhineError
 from gear_whine_ros.graph.rig_launcher import RigRun, run_rig
 from gear_whine_ros.studies.rig_report import completeness

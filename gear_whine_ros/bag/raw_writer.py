@@ -11,21 +11,14 @@ e.g. a bag cut from another one or of another layout.
 
 from __future__ import annotations
 
-import contextlib
 from collections import defaultdict
 from pathlib import Path
 from types import TracebackType
-from typing import cast
 
 import numpy as np
 
 from gear_whine_ros.bag.mcap_reader import MESSAGE_HEADER
-from gear_whine_ros.bag.rig_bag import (
-    TYPESTORE,
-    _BulkMcapStorage,
-    open_bag,
-    rosbags_qos,
-)
+from gear_whine_ros.bag.mcap_storage import BagStorage
 from gear_whine_ros.contract.topics import TopicSpec
 
 FLUSH_MESSAGES = 4096  # records buffered before they go to the MCAP chunk
@@ -40,12 +33,8 @@ class RawBagWriter:
 
     def __init__(self, path: str | Path, topics: tuple[TopicSpec, ...]) -> None:
         self.path = Path(path)
-        self._writer = open_bag(self.path)
-        self._ids: dict[str, int] = {}
-        for spec in topics:
-            conn = self._writer.add_connection(spec.name, spec.msgtype, typestore=TYPESTORE,
-                                               offered_qos_profiles=[rosbags_qos(spec.qos)])
-            self._ids[spec.name] = conn.id
+        self._storage = BagStorage(self.path)
+        self._ids = {spec.name: self._storage.add_topic(spec) for spec in topics}
         self._sequence: dict[int, int] = dict.fromkeys(self._ids.values(), 0)
         self._pending: list[bytes] = []
         self._index: dict[int, tuple[list[int], list[int]]] = defaultdict(lambda: ([], []))
@@ -76,7 +65,7 @@ class RawBagWriter:
             return
         index = [(cid, np.asarray(t, dtype=np.uint64), np.asarray(o, dtype=np.uint64))
                  for cid, (t, o) in self._index.items()]
-        self._writer.write_block(b"".join(self._pending), index)
+        self._storage.write_block(b"".join(self._pending), index)
         self._pending, self._size = [], 0
         self._index.clear()
 
@@ -86,9 +75,7 @@ class RawBagWriter:
         A killed writer loses at most what came after the last closed chunk.
         """
         self.flush()
-        storage = cast(_BulkMcapStorage, self._writer.storage)
-        if storage.pending_bytes:
-            storage.close_chunk()
+        self._storage.close_chunk()
 
     def abort(self) -> None:
         """After a write error (disk full): close the file as it is, without a summary.
@@ -98,8 +85,7 @@ class RawBagWriter:
         if self._closed:
             return
         self._closed = True
-        with contextlib.suppress(OSError):  # the file is as complete as the disk let it be
-            cast(_BulkMcapStorage, self._writer.storage).bio.close()
+        self._storage.abort()
 
     def close(self) -> None:
         """Finalise the bag; safe to call twice."""
@@ -109,7 +95,7 @@ class RawBagWriter:
         try:
             self.flush()
         finally:
-            self._writer.close()
+            self._storage.close()
 
     def __enter__(self) -> RawBagWriter:
         return self

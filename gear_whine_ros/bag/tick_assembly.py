@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gear_whine_ros.bag.rig_bag import TickBatch
+from gear_whine_ros.bag.tick_batch import TickBatch
 from gear_whine_ros.contract.topics import (
     ENCODER,
     GEAR_ANGULAR_ACCEL,

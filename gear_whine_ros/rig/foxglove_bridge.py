@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import foxglove
 from foxglove.websocket import Capability
 
-from gear_whine_ros.bag.rig_bag import TYPESTORE
+from gear_whine_ros.bag.cdr_template import TYPESTORE
 from gear_whine_ros.contract.topics import LIVE_TOPICS, TopicSpec
 from gear_whine_ros.core.errors import ParameterError
 from gear_whine_ros.core.options import check, spec

@@ -18,7 +18,7 @@ import numpy as np
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from gear_whine_ros.bag.rig_bag import TYPESTORE
+from gear_whine_ros.bag.cdr_template import TYPESTORE
 from gear_whine_ros.contract.topics import layout_label
 
 MAX_ROWS = 100_000  # a block message longer than this is not one of ours

@@ -3,7 +3,7 @@
 Building seven message objects per tick and letting rclpy serialize them costs more
 than the tick's physics (platform notes: 240-305 us per tick with message objects,
 150-175 us with patched byte templates). The templates are the bag writer's
-(`bag.rig_bag.topic_template`): the same bytes as the offline runner's bags, with no
+(`bag.cdr_template.topic_template`): the same bytes as the offline runner's bags, with no
 uninitialised padding, so a lock-step run gives byte-identical messages every time.
 rclpy publishes bytes as they are (`Publisher.publish(bytes)`), and subscribers see
 ordinary messages.
@@ -17,7 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 from rclpy.serialization import deserialize_message
 
-from gear_whine_ros.bag.rig_bag import CdrTemplate, topic_template
+from gear_whine_ros.bag.cdr_template import CdrTemplate, topic_template
 from gear_whine_ros.contract.topics import (
     DRIVE_TORQUE,
     JOINT_NAMES,

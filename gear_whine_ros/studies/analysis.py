@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gear_whine_ros.bag.rig_bag import read_rig_bag
+from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.contract.topics import TOPICS_BY_NAME
 from gear_whine_ros.core.errors import InputFileError
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gear_whine_ros.bag.rig_bag import read_rig_bag
+from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.contract.topics import TICK_TOPICS
 from gear_whine_ros.graph.rig_launcher import RigRun
 from gear_whine_ros.studies import analysis

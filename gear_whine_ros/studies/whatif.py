@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gear_whine_ros.bag.rig_bag import read_rig_bag
+from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.contract.error_signals import SIGNALS
 from gear_whine_ros.contract.topics import (
     ENCODER,

@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from gear_whine_ros.bag.rig_bag import TickBatch
+from gear_whine_ros.bag.tick_batch import TickBatch
 from gear_whine_ros.contract.topics import MESH_FIELDS
 
 

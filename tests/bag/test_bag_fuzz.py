@@ -28,8 +28,11 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 
 from gear_whine_ros.bag.bag_reader import read_bag
+from gear_whine_ros.bag.cdr_template import TYPESTORE
 from gear_whine_ros.bag.mcap_reader import read_mcap
-from gear_whine_ros.bag.rig_bag import TYPESTORE, RigBagWriter, TickBatch, read_rig_bag
+from gear_whine_ros.bag.rig_bag import RigBagWriter
+from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
+from gear_whine_ros.bag.tick_batch import TickBatch
 from gear_whine_ros.contract.topics import RIG_TIMING, layout_label
 from gear_whine_ros.core.errors import InputFileError
 from gear_whine_ros.offline.simulate import simulate

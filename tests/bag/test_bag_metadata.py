@@ -23,10 +23,13 @@ from rosbags.interfaces import QosDurability, QosHistory, QosReliability
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
 from gear_whine_ros.bag.bag_reader import read_bag
+from gear_whine_ros.bag.cdr_template import TYPESTORE
 from gear_whine_ros.bag.mcap_reader import read_mcap
+from gear_whine_ros.bag.mcap_storage import rosbags_qos
 from gear_whine_ros.bag.raw_writer import RawBagWriter
 from gear_whine_ros.bag.repair import repair
-from gear_whine_ros.bag.rig_bag import TYPESTORE, RigBagWriter, TickBatch, rosbags_qos
+from gear_whine_ros.bag.rig_bag import RigBagWriter
+from gear_whine_ros.bag.tick_batch import TickBatch
 from gear_whine_ros.contract.topics import (
     RIG_TIMING,
     TICK_TOPICS,

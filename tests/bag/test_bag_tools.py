@@ -20,10 +20,11 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from gear_whine_ros.bag.bag_info import info
 from gear_whine_ros.bag.bag_reader import read_bag
+from gear_whine_ros.bag.cdr_template import TYPESTORE
 from gear_whine_ros.bag.mcap_reader import read_mcap
 from gear_whine_ros.bag.raw_writer import RawBagWriter
 from gear_whine_ros.bag.repair import repair
-from gear_whine_ros.bag.rig_bag import TYPESTORE, read_rig_bag
+from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.contract.topics import TOPICS_BY_NAME
 from gear_whine_ros.core.errors import InputFileError
 from gear_whine_ros.offline.simulate import simulate

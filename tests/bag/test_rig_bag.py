@@ -18,15 +18,12 @@ from rosbags.interfaces import QosDurability, QosHistory, QosReliability
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from gear_whine_ros.bag import rig_bag
-from gear_whine_ros.bag.rig_bag import (
-    CHUNK_BYTES,
-    TYPESTORE,
-    RigBagWriter,
-    TickBatch,
-    read_rig_bag,
-    topic_template,
-)
+from gear_whine_ros.bag import mcap_storage
+from gear_whine_ros.bag.cdr_template import TYPESTORE, topic_template
+from gear_whine_ros.bag.mcap_storage import CHUNK_BYTES
+from gear_whine_ros.bag.rig_bag import RigBagWriter
+from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
+from gear_whine_ros.bag.tick_batch import TickBatch
 from gear_whine_ros.contract.topics import (
     ENCODER,
     FXLMS_WEIGHTS,
@@ -465,17 +462,17 @@ def test_a_bag_is_not_started_on_a_nearly_full_disk(tmp_path: Path,
     """Below MIN_FREE_BYTES free the writer refuses with the figures, and leaves no
     directory behind. The free space is what shutil reports; a real nearly full disk is
     not something a test can make on any machine, so the report is set."""
-    free = rig_bag.MIN_FREE_BYTES - 1
+    free = mcap_storage.MIN_FREE_BYTES - 1
 
     def nearly_full(path):
-        return shutil._ntuple_diskusage(10 * rig_bag.MIN_FREE_BYTES, 0, free)
+        return shutil._ntuple_diskusage(10 * mcap_storage.MIN_FREE_BYTES, 0, free)
 
-    monkeypatch.setattr(rig_bag.shutil, "disk_usage", nearly_full)
+    monkeypatch.setattr(mcap_storage.shutil, "disk_usage", nearly_full)
     out = tmp_path / "bag"
     with pytest.raises(InputFileError, match=r"only 15 MiB free there, 16 MiB needed"):
         RigBagWriter(out)
     assert not out.exists()
-    monkeypatch.setattr(rig_bag.shutil, "disk_usage",
-                        lambda path: shutil._ntuple_diskusage(0, 0, rig_bag.MIN_FREE_BYTES))
+    monkeypatch.setattr(mcap_storage.shutil, "disk_usage",
+                        lambda path: shutil._ntuple_diskusage(0, 0, mcap_storage.MIN_FREE_BYTES))
     RigBagWriter(out).close()  # exactly the minimum is enough
     assert (out / "metadata.yaml").is_file()

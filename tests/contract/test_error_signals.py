@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gear_whine_ros.bag.rig_bag import read_rig_bag
+from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.contract.error_signals import CONTROLLERS, SIGNALS, own_label
 from gear_whine_ros.offline.simulate import simulate
 from gear_whine_ros.physics import kernel as kn

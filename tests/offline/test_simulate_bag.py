@@ -10,7 +10,8 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
-from gear_whine_ros.bag.rig_bag import TYPESTORE, read_rig_bag
+from gear_whine_ros.bag.cdr_template import TYPESTORE
+from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.contract.topics import JOINT_NAMES, MESH_FIELDS, TICK_TOPICS
 from gear_whine_ros.offline.simulate import SimulationResult, simulate
 from gear_whine_ros.physics import kernel as kn

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gear_whine_ros.bag.rig_bag import topic_template
+from gear_whine_ros.bag.cdr_template import topic_template
 from gear_whine_ros.bag.tick_assembly import tick_batch
 from gear_whine_ros.contract.topics import MESH_FIELDS, TICK_TOPICS, TOPICS_BY_NAME
 from gear_whine_ros.physics import kernel as kn

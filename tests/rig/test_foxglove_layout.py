@@ -9,7 +9,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from gear_whine_ros.bag.rig_bag import TYPESTORE, topic_template
+from gear_whine_ros.bag.cdr_template import TYPESTORE, topic_template
 from gear_whine_ros.contract.topics import (
     DIAGNOSTICS,
     FXLMS_WEIGHTS,

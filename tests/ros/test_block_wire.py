@@ -8,7 +8,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray
 
-from gear_whine_ros.bag.rig_bag import TYPESTORE
+from gear_whine_ros.bag.cdr_template import TYPESTORE
 from gear_whine_ros.rig.transport import (
     COEFFICIENT_COLUMNS,
     ORDER_ROWS,

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gear_whine_ros.bag.rig_bag import read_rig_bag
+from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.contract.topics import TORQUE_RIPPLE
 from gear_whine_ros.graph.rig_launcher import run_rig
 from gear_whine_ros.studies.rig_report import findings

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 from rclpy.node import Node
 
-from gear_whine_ros.bag.rig_bag import topic_template
+from gear_whine_ros.bag.cdr_template import topic_template
 from gear_whine_ros.contract.topics import GEAR_BEARING_IMU, LIVE_TOPICS, MESH, MESH_FIELDS
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.runtime import qos

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from rosbags.highlevel import AnyReader
 
-from gear_whine_ros.bag.rig_bag import TYPESTORE
+from gear_whine_ros.bag.cdr_template import TYPESTORE
 from gear_whine_ros.contract.topics import (
     DIAGNOSTICS,
     ENCODER,

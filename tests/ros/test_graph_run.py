@@ -19,7 +19,7 @@ import pytest
 import yaml
 from rosbags.highlevel import AnyReader
 
-from gear_whine_ros.bag.rig_bag import read_rig_bag
+from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.contract.error_signals import CONTROLLERS
 from gear_whine_ros.contract.topics import (
     DIAGNOSTICS,

@@ -10,7 +10,8 @@ from rclpy.serialization import serialize_message
 from rosbags.rosbag2 import StoragePlugin, Writer
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from gear_whine_ros.bag.rig_bag import TYPESTORE, read_rig_bag, topic_template
+from gear_whine_ros.bag.cdr_template import TYPESTORE, topic_template
+from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.contract.topics import (
     DRIVE_TORQUE,
     MESH_FIELDS,

@@ -17,7 +17,7 @@ import rclpy
 from rclpy.exceptions import InvalidNamespaceException
 from rclpy.validate_namespace import validate_namespace
 
-from gear_whine_ros.bag.rig_bag import read_rig_bag
+from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.contract.error_signals import CONTROLLERS
 from gear_whine_ros.contract.topics import TICK_TOPICS
 from gear_whine_ros.control.fxlms import FxlmsConfig

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gear_whine_ros.bag.rig_bag import _deserialize
+from gear_whine_ros.bag.rig_bag_reader import deserialize
 from gear_whine_ros.contract.topics import ENCODER, GEAR_BEARING_IMU, TORQUE_RIPPLE
 from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.secondary_path import load_secondary_path
@@ -79,7 +79,7 @@ def test_replayed_bag_into_the_observer_node_answers_like_the_whatif(tmp_path: P
     finally:
         _stop(node)
         _stop(listener)
-    ripples = [_deserialize(bytes.fromhex(data), TORQUE_RIPPLE.msgtype)
+    ripples = [deserialize(bytes.fromhex(data), TORQUE_RIPPLE.msgtype)
                for _, data, _ in json.loads((tmp_path / "got.json").read_text())]
     stamps = np.array([r.header.stamp.sec * 10**9 + r.header.stamp.nanosec for r in ripples])
     torques = np.array([r.wrench.torque.z for r in ripples])

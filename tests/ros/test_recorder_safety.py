@@ -24,7 +24,7 @@ from std_msgs.msg import Float64MultiArray
 from gear_whine_ros.bag.bag_reader import read_bag
 from gear_whine_ros.bag.mcap_reader import read_mcap
 from gear_whine_ros.bag.repair import repair
-from gear_whine_ros.bag.rig_bag import read_rig_bag
+from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.contract.topics import (
     DRIVE_TORQUE,
     FXLMS_COEFFICIENTS,

@@ -20,7 +20,7 @@ from mcap.writer import CompressionType
 from mcap_ros2.writer import Writer as McapRos2Writer
 
 from gear_whine_ros.bag.bag_reader import read_bag
-from gear_whine_ros.bag.rig_bag import TYPESTORE
+from gear_whine_ros.bag.cdr_template import TYPESTORE
 from gear_whine_ros.offline.simulate import simulate
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.rig.replay_plan import ReplayOptions, plan

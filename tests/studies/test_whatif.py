@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from gear_whine_ros.bag.rig_bag import TYPESTORE
+from gear_whine_ros.bag.cdr_template import TYPESTORE
 from gear_whine_ros.cli.main import main as cli_main
 from gear_whine_ros.contract.topics import ENCODER, JOINT_NAMES
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
