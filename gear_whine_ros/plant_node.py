@@ -232,19 +232,23 @@ class PlantNode(Node):
     def run_lockstep_blocks(self, spin, stopped, last: int | None) -> None:
         command = MotorCommand(self.initial_steady)
         window = self.options.recorder_window * self.period_ns
-        while not stopped() and (last is None or self.plant.ticks < last):
-            self.load_for_next_call()
-            rows, applied = self.plant.step_block(self.block, command)
-            stamp = self.stamp(self.plant.ticks)
-            self.gate.start_tick(stamp)
-            self.publish_block(rows, applied)
-            self.ticks = self.plant.ticks
-            self.answers(spin, stopped, stamp)
-            command = self.motor_command(self.gate.held, self.gate.gain, self.gate.fading)
-            if self.options.recorder and stamp - self.record_link.progress > window:
-                self.wait_for_recorder(spin, stopped, stamp - window)
-        # The last block's record, with what the last commands apply from its end on.
-        self.outputs.record(self.joiner.close(self.plant.applied_now(command)))
+        try:
+            while not stopped() and (last is None or self.plant.ticks < last):
+                self.load_for_next_call()
+                rows, applied = self.plant.step_block(self.block, command)
+                stamp = self.stamp(self.plant.ticks)
+                self.gate.start_tick(stamp)
+                self.publish_block(rows, applied)
+                self.ticks = self.plant.ticks
+                self.answers(spin, stopped, stamp)
+                command = self.motor_command(self.gate.held, self.gate.gain,
+                                             self.gate.fading)
+                if self.options.recorder and stamp - self.record_link.progress > window:
+                    self.wait_for_recorder(spin, stopped, stamp - window)
+        finally:
+            # The last block's record, with what the last commands apply from its end
+            # on; also when a silent controller ends the run, so every tick made is kept.
+            self.outputs.record(self.joiner.close(self.plant.applied_now(command)))
 
     def run_lockstep_samples(self, spin, stopped, last: int | None) -> None:
         command = self.initial_steady
@@ -312,20 +316,25 @@ class PlantNode(Node):
                     time.perf_counter()
                 self.publish_block(rows, applied)
                 self.ticks = self.plant.ticks
-                finish = time.perf_counter()
-                self.stats.tick(due, now, finish, age)
-                # After an overrun (a late block) the schedule restarts from now instead
-                # of running a burst of late blocks.
-                due = max(due + period, finish)
-                if finish >= next_stats:
-                    next_stats = finish + self.options.stats_period
-                    self.publish_timing()
+                due, next_stats = self.period_done(due, now, age, period, next_stats)
         if self.ticks:
             self.drain(spin)
             self.latest.apply(self.stamp(self.ticks))
             command = self.motor_command(self.latest.held, self.latest.gain,
                                          self.latest.fading)
             self.outputs.record(self.joiner.close(self.plant.applied_now(command)))
+
+    def period_done(self, due: float, now: float, age: float, period: float,
+                    next_stats: float) -> tuple[float, float]:
+        """Realtime: a period's timing taken; the next deadline and the next /rig/timing
+        [s, perf_counter]. After an overrun (a late period) the schedule restarts from
+        now instead of running a burst of late periods."""
+        finish = time.perf_counter()
+        self.stats.tick(due, now, finish, age)
+        if finish >= next_stats:
+            next_stats = finish + self.options.stats_period
+            self.publish_timing()
+        return max(due + period, finish), next_stats
 
     def command_age(self, start_stamp: int) -> float:
         """[blocks] of the oldest command held: 0 if it answers the block just before."""
@@ -364,12 +373,7 @@ class PlantNode(Node):
                 self.outputs.samples(stamp, row.tolist())
                 self.outputs.clock(k, stamp)
                 self.ticks = k
-                finish = time.perf_counter()
-                self.stats.tick(due, now, finish, age)
-                due = max(due + period, finish)
-                if finish >= next_stats:
-                    next_stats = finish + self.options.stats_period
-                    self.publish_timing()
+                due, next_stats = self.period_done(due, now, age, period, next_stats)
         if k > 0:  # the command for the last tick, so every topic has one per tick
             self.drain(spin)
             applied = self.plant.drive_torque_now(self.latest.apply(self.stamp(k)))

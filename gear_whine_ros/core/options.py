@@ -17,11 +17,12 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import field
-from typing import Any
+from typing import Any, TypeVar
 
 from gear_whine_ros.core.errors import ParameterError
 
 INF = math.inf
+T = TypeVar("T")
 
 
 def spec(
@@ -68,6 +69,23 @@ def coerce(f: dataclasses.Field, value: Any, origin: str) -> Any:
             f"{origin}: parameter '{f.name}' must be {kind.__name__}, got {value!r}"
         )
     return value
+
+
+def from_mapping(cls: type[T], values: Mapping[str, Any], origin: str) -> T:
+    """An instance of a dataclass made with spec() from a flat mapping (a parameter
+    file's section): an unknown key is refused by name with the known ones, ints are
+    taken for floats (coerce), and every message names `origin`."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(fields))
+    if unknown:
+        raise ParameterError(f"{origin}: unknown parameter "
+                             f"{', '.join(repr(k) for k in unknown)} (known: "
+                             f"{', '.join(fields)}; `gear-whine params` describes them)")
+    kwargs = {k: coerce(fields[k], v, origin) for k, v in values.items()}
+    try:
+        return cls(**kwargs)
+    except ParameterError as exc:
+        raise ParameterError(f"{origin}: {exc}") from None
 
 
 def check(f: dataclasses.Field, value: Any) -> None:

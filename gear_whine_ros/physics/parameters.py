@@ -16,8 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from gear_whine_ros.core import options
-from gear_whine_ros.core.errors import ParameterError
-from gear_whine_ros.core.options import NON_NEGATIVE, POSITIVE, check, coerce, spec
+from gear_whine_ros.core.options import NON_NEGATIVE, POSITIVE, check, from_mapping, spec
 from gear_whine_ros.physics.profiles import ProfileSchedule, schedule_of
 
 MAX_TEETH = 400  # teeth of a gear, at most
@@ -184,21 +183,10 @@ class RigParameters:
         return self.sensor_period / self.substeps
 
     @classmethod
-    def from_mapping(cls, values: Mapping[str, Any],
-                     origin: str = "configuration") -> RigParameters:
-        """Build from a flat mapping; unknown keys and wrong types are rejected by name."""
-        names = {f.name: f for f in dataclasses.fields(cls)}
-        kwargs: dict[str, Any] = {}
-        for key, value in values.items():
-            if key not in names:
-                raise ParameterError(
-                    f"{origin}: unknown parameter '{key}' (known: see README parameter table)"
-                )
-            kwargs[key] = coerce(names[key], value, origin)
-        try:
-            return cls(**kwargs)
-        except ParameterError as exc:
-            raise ParameterError(f"{origin}: {exc}") from None
+    def from_mapping(cls, values: Mapping[str, Any], origin: str = "configuration"
+                     ) -> RigParameters:
+        """Built from a parameter file's section (options.from_mapping)."""
+        return from_mapping(cls, values, origin)
 
     def replace(self, **changes: Any) -> RigParameters:
         """A copy with some parameters changed (validated like the original)."""

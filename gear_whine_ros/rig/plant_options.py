@@ -13,7 +13,7 @@ from typing import Any
 
 from gear_whine_ros.contract.topics import TICK_QOS
 from gear_whine_ros.core.errors import ParameterError
-from gear_whine_ros.core.options import check, coerce, spec
+from gear_whine_ros.core.options import check, from_mapping, spec
 
 MODES = ("lockstep", "realtime")
 
@@ -85,15 +85,8 @@ class PlantOptions:
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], origin: str = "configuration"
                      ) -> PlantOptions:
-        names = {f.name: f for f in dataclasses.fields(cls)}
-        unknown = sorted(set(values) - set(names))
-        if unknown:
-            raise ParameterError(f"{origin}: unknown plant option(s) {', '.join(unknown)}")
-        kwargs = {k: coerce(names[k], v, origin) for k, v in values.items()}
-        try:
-            return cls(**kwargs)
-        except ParameterError as exc:
-            raise ParameterError(f"{origin}: {exc}") from None
+        """Built from a parameter file's section (options.from_mapping)."""
+        return from_mapping(cls, values, origin)
 
     def check_recorder_window(self, control_block: int) -> None:
         """A lock-step recorder window must hold two control blocks: a block's record

@@ -52,8 +52,7 @@ from typing import Any
 import numpy as np
 
 from gear_whine_ros.contract.topics import JOINT_NAMES, MESH_FIELDS
-from gear_whine_ros.core.errors import ParameterError
-from gear_whine_ros.core.options import check, coerce, spec
+from gear_whine_ros.core.options import check, from_mapping, spec
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.motor import MAX_ORDER, HarmonicRipple, HeldRipple
 from gear_whine_ros.physics.parameters import MAX_TEETH
@@ -92,15 +91,8 @@ class Transport:
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], origin: str = "configuration"
                      ) -> Transport:
-        names = {f.name: f for f in dataclasses.fields(cls)}
-        unknown = sorted(set(values) - set(names))
-        if unknown:
-            raise ParameterError(f"{origin}: unknown transport option(s) {', '.join(unknown)}")
-        kwargs = {k: coerce(names[k], v, origin) for k, v in values.items()}
-        try:
-            return cls(**kwargs)
-        except ParameterError as exc:
-            raise ParameterError(f"{origin}: {exc}") from None
+        """Built from a parameter file's section (options.from_mapping)."""
+        return from_mapping(cls, values, origin)
 
 
 # ------------------------------------------------------------------- column layouts

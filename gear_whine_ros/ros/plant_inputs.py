@@ -84,23 +84,23 @@ class PlantInputs:
         self.offer(source, stamp, value)
 
     def _coefficients(self, data: bytes) -> None:
-        rows = self.coefficients.decode(data)
-        try:
-            if rows is None:
-                raise ValueError("not laid out as transport.COEFFICIENT_COLUMNS")
-            ripple = harmonic_from_rows(rows)
-        except ValueError as exc:
-            self.invalid(RIPPLE_COEFFICIENTS.name, str(exc))
-            return
-        self.offer(RIPPLE, stamp_ns(ripple.time), ripple)
+        self._ripple(data, self.coefficients, "transport.COEFFICIENT_COLUMNS",
+                     harmonic_from_rows, RIPPLE_COEFFICIENTS.name, lambda r: stamp_ns(r.time))
 
     def _held(self, data: bytes) -> None:
-        rows = self.samples.decode(data)
+        self._ripple(data, self.samples, "transport.RIPPLE_SAMPLE_COLUMNS", held_from_rows,
+                     RIPPLE_SAMPLES.name, held_stamp)
+
+    def _ripple(self, data: bytes, wire: BlockWire, layout: str, parse, topic: str,
+                stamp_of) -> None:
+        """A ripple command block: decoded, parsed, offered at the stamp it answers; else
+        counted as invalid with the reason."""
+        rows = wire.decode(data)
         try:
             if rows is None:
-                raise ValueError("not laid out as transport.RIPPLE_SAMPLE_COLUMNS")
-            ripple = held_from_rows(rows)
+                raise ValueError(f"not laid out as {layout}")
+            ripple = parse(rows)
         except ValueError as exc:
-            self.invalid(RIPPLE_SAMPLES.name, str(exc))
+            self.invalid(topic, str(exc))
             return
-        self.offer(RIPPLE, held_stamp(ripple), ripple)
+        self.offer(RIPPLE, stamp_of(ripple), ripple)

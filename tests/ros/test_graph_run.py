@@ -43,11 +43,13 @@ from gear_whine_ros.rig.transport import Transport, weights_due
 from gear_whine_ros.ros.diagnostics import DIAGNOSTICS_PERIOD
 from gear_whine_ros.studies import analysis
 from gear_whine_ros.studies.rig_report import findings
-from tests.support import ROS_DOMAINS, node_env
+from tests.ros.ros_domain import ros_domain
+from tests.support import ROS_DOMAINS, node_env, wait_until
 
 REPO = Path(__file__).resolve().parents[2]
 DOMAIN_LOCKSTEP, DOMAIN_REALTIME, DOMAIN_KILL, DOMAIN_REPEAT = (ROS_DOMAINS.new() for _ in range(4))
 DOMAIN_NOISY, DOMAIN_NOISY_SAMPLES, DOMAIN_PROFILES = (ROS_DOMAINS.new() for _ in range(3))
+DOMAIN_SILENT_PID, DOMAIN_STALL = ROS_DOMAINS.new(), ROS_DOMAINS.new()
 DURATION = 1.0  # [s] simulated: 0.5 s baseline, 0.5 s controller B
 TICKS = 10_000
 
@@ -246,8 +248,9 @@ def test_realtime_smoke_has_timing_within_target(tmp_path: Path) -> None:
     assert not findings(run).missing  # realtime records every tick as well
 
 
-def _kill_fxlms_once_ticking(out: Path, after: float, killed: list[int]) -> None:
-    """Watch the plant's log; once it ticks, SIGKILL the fxlms_node we started (by PID)."""
+def _kill_fxlms_once_ticking(out: Path, after: float, killed: list[int],
+                             node: str = "fxlms_node") -> None:
+    """Watch the plant's log; once it ticks, SIGKILL the node we started (by PID)."""
     log = out / "logs" / "plant_node.log"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
@@ -255,9 +258,91 @@ def _kill_fxlms_once_ticking(out: Path, after: float, killed: list[int]) -> None
             break
         time.sleep(0.05)
     time.sleep(after)
-    pid = int((out / "logs" / "fxlms_node.pid").read_text())
+    pid = int((out / "logs" / f"{node}.pid").read_text())
     os.kill(pid, signal.SIGKILL)
     killed.append(pid)
+
+
+def test_a_stalled_recorder_holds_the_lockstep_plant_within_its_window(
+        tmp_path: Path) -> None:
+    """Back-pressure: while the recorder is stopped (SIGSTOP, by its PID), the plant's
+    simulated time (on /clock) advances by at most recorder_window ticks plus a record
+    batch, then stands; once the recorder goes on, the run ends with every tick."""
+    import rclpy
+    from rosgraph_msgs.msg import Clock
+
+    out = tmp_path / "stall"
+    runs: list = []
+    thread = threading.Thread(target=lambda: runs.append(run_rig(
+        "none", 1.5, out, domain_id=DOMAIN_STALL, echo=False)), daemon=True)
+    with ros_domain(DOMAIN_STALL):
+        node = rclpy.create_node("stall_watcher")
+        latest: list[int] = []
+        node.create_subscription(Clock, "/clock", lambda m: latest.append(
+            m.clock.sec * 1_000_000_000 + m.clock.nanosec), 100)
+        executor = rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(node)
+
+        def spin_for(seconds: float) -> None:
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.01)
+
+        try:
+            thread.start()
+            log = out / "logs" / "plant_node.log"
+            wait_until(lambda: log.is_file() and "ticking" in log.read_text(), 120,
+                       "the plant never started ticking", step=lambda: spin_for(0.05))
+            spin_for(0.3)
+            recorder = int((out / "logs" / "recorder_node.pid").read_text())
+            os.kill(recorder, signal.SIGSTOP)
+            try:
+                spin_for(0.5)  # what was on its way arrives
+                held = latest[-1]
+                spin_for(2.0)  # well inside command_timeout (5 s)
+                stood = latest[-1]
+            finally:
+                os.kill(recorder, signal.SIGCONT)
+            thread.join(timeout=120)
+        finally:
+            executor.remove_node(node)
+            node.destroy_node()
+    assert runs, "the run did not end"
+    run = runs[0]
+    window = run.setup.plant.recorder_window * 100_000  # [ns] of ticks at 10 kHz
+    print(f"\nrecorder stopped: the plant stood at {held / 1e9:.4f} s, "
+          f"{(stood - held) / 1e6:.1f} ms later {stood / 1e9:.4f} s (window {window / 1e6:g} ms)")
+    assert 0 < held < 1.5e9
+    assert stood == held  # it waits, it does not run on
+    assert run.exit_codes["plant_node"] == 0
+    assert run.summary["ticks"] == 15_000
+    assert not findings(run).missing
+
+
+def test_a_pid_that_falls_silent_in_lockstep_stops_the_plant_naming_it(
+        tmp_path: Path) -> None:
+    """The speed loop is not optional: a killed pid_node ends the lock-step run after
+    command_timeout with one line naming it, and the bag keeps every tick up to there."""
+    out = tmp_path / "silent"
+    short = tmp_path / "short.yaml"
+    short.write_text("plant_node:\n  ros__parameters:\n    command_timeout: 1.0\n")
+    killed: list[int] = []
+    watcher = threading.Thread(target=_kill_fxlms_once_ticking,
+                               args=(out, 0.5, killed, "pid_node"), daemon=True)
+    watcher.start()
+    run = run_rig("none", 30.0, out, params=short, domain_id=DOMAIN_SILENT_PID, echo=False)
+    watcher.join(timeout=5)
+    assert killed, "the watcher never killed pid_node"
+    assert run.exit_codes["pid_node"] == -signal.SIGKILL
+    assert run.exit_codes["plant_node"] == 1
+    log = (out / "logs" / "plant_node.log").read_text()
+    line = next(x for x in log.splitlines() if x.startswith("plant_node: error: "))
+    assert "lockstep: no answer to the tick at" in line and "within 1 s" in line, line
+    assert "pid_node" in line or "nobody publishes /drive/steady_torque" in line, line
+    assert "Traceback" not in log
+    ticks = run.summary["ticks"]
+    assert 0 < ticks < 300_000  # stopped long before the 30 s
+    assert not findings(run).missing  # every tick it made is in the bag
 
 
 def test_killing_the_fxlms_in_realtime_fades_the_ripple_and_keeps_the_deadlines(

@@ -1,4 +1,4 @@
-"""recorder_node never loses what it wrote: SIGINT gives a complete bag, SIGKILL a bag
+"""recorder_node never loses what it wrote: SIGINT or SIGTERM gives a complete bag, SIGKILL a bag
 that `bag repair` restores up to the last closed chunk, a full disk a clean stop. The
 test plays the plant: it publishes record blocks, M_d = k at tick k.
 
@@ -47,10 +47,6 @@ from tests.ros.ros_domain import ros_domain
 from tests.support import ROS_DOMAINS, node_env
 
 REPO = Path(__file__).resolve().parents[2]
-DOMAINS = {"test_sigint_gives_a_complete_bag_with_every_message": 185,
-           "test_sigkill_then_repair_recovers_every_closed_chunk": 186,
-           "test_a_full_disk_stops_the_recorder_cleanly_keeping_what_it_wrote": 187,
-           "test_weights_of_other_orders_or_malformed_are_not_recorded": 189}
 DOMAIN_UNWRITABLE = ROS_DOMAINS.new()
 TIMEOUT = 30.0
 CHUNK_PERIOD = 0.2  # [s] the recorder's chunk_period here
@@ -60,11 +56,10 @@ RECORDS = BlockWire(SAMPLE_ROWS, RECORD_COLUMNS)
 
 
 @pytest.fixture
-def context(request: pytest.FixtureRequest):
+def context(ros_domain_id: int):
     # A domain per test: a SIGKILLed recorder stays on its domain's discovery for its
     # lease time, and a publisher would count it as a subscriber.
-    domain = DOMAINS[request.node.originalname]
-    with ros_domain(domain):
+    with ros_domain(ros_domain_id):
         import rclpy
 
         node = rclpy.create_node("recorder_safety_publisher")
@@ -136,13 +131,14 @@ def _stamps(path: Path) -> list[int]:
     return bag.time_ns[bag.indices(DRIVE_TORQUE.name)].tolist()
 
 
-def test_sigint_gives_a_complete_bag_with_every_message(context, started,
-                                                       tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_stop_signal_gives_a_complete_bag_with_every_message(context, started,
+                                                              tmp_path: Path, sig: int) -> None:
     out = tmp_path / "bag"
     rec = _start_recorder(out)
     started.append(rec)
     _publish(context, 1000)
-    code, _, err = stop(rec, signal.SIGINT, TIMEOUT)
+    code, _, err = stop(rec, sig, TIMEOUT)
     assert code == 0, err
     assert _stamps(out) == [k * PERIOD_NS for k in range(1, 1001)]
 
