@@ -138,7 +138,7 @@ class PlantNode(Node):
         self.health_marks = (0, 0, 0)  # blocks, late blocks, invalid commands: last report
         # No timer: the plant's own loop publishes (publish_block, wait).
         self.diagnostics = DiagnosticsPublisher(self, self.health, timer=False,
-                                                own_participant=True)
+                                                publisher=self.record_link.taps.node)
 
     # ---------------------------------------------------------------- callbacks
     def on_command(self, source: str, stamp: int, value: Any) -> None:
@@ -517,9 +517,7 @@ class PlantNode(Node):
 
 
     def destroy_node(self) -> None:
-        if hasattr(self, "diagnostics"):  # a constructor that failed has none
-            self.diagnostics.destroy()
-        if hasattr(self, "record_link"):
+        if hasattr(self, "record_link"):  # a constructor that failed may have none
             self.record_link.destroy()
         super().destroy_node()
 

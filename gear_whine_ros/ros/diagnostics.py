@@ -5,10 +5,11 @@ machine, and with use_sim_time a timer on the node's clock would follow /clock (
 lock-step much slower or faster than the wall). Status names follow diagnostic_updater
 ("plant_node: timing"); the header has the node's time (simulated with use_sim_time).
 A node with its own loop calls `publish_due()` from it too, so a busy loop still
-reports. The plant publishes from its loop alone, without a timer, and on a DDS
-participant of its own (`own_participant`): its participant carries the sample
-streams, and a further writer there, read in other processes, can hold them up once a
-reader's process is killed (tests/ros/test_graph_run.py kills the FxLMS in real time).
+reports. The plant publishes from its loop alone, without a timer, and from another
+node's participant (`publisher`: its link to the recorder, ros.record_link): its own
+participant carries the sample streams, and a further writer there, read in other
+processes, can hold them up once a reader's process is killed
+(tests/ros/test_graph_run.py kills the FxLMS in real time).
 """
 
 from __future__ import annotations
@@ -16,11 +17,9 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
 from gear_whine_ros.contract.topics import DIAGNOSTICS
 from gear_whine_ros.rig.health import Health
@@ -34,21 +33,13 @@ class DiagnosticsPublisher:
 
     def __init__(self, node: Node, checks: Callable[[], Sequence[Health]],
                  hardware_id: str = "", timer: bool = True,
-                 own_participant: bool = False) -> None:
+                 publisher: Node | None = None) -> None:
+        """`publisher`: the node to publish from (in `node`'s name), if not `node`."""
         self.node = node
         self.checks = checks
         self.hardware_id = hardware_id
-        self.context = self.writer = None
-        publishing = node
-        if own_participant:
-            self.context = rclpy.Context()
-            rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-            self.writer = publishing = rclpy.create_node(
-                f"{node.get_name()}_diagnostics", namespace=node.get_namespace(),
-                context=self.context, use_global_arguments=False,
-                start_parameter_services=False)
-        self.publisher = publishing.create_publisher(DiagnosticArray, DIAGNOSTICS.relative,
-                                                     qos(DIAGNOSTICS))
+        self.publisher = (publisher or node).create_publisher(
+            DiagnosticArray, DIAGNOSTICS.relative, qos(DIAGNOSTICS))
         self.due = time.monotonic() + DIAGNOSTICS_PERIOD
         self.sent = 0
         self.timer = (node.create_timer(DIAGNOSTICS_PERIOD / 4, self.publish_due,
@@ -75,9 +66,3 @@ class DiagnosticsPublisher:
             for h in self.checks()]
         self.publisher.publish(msg)
         self.sent += 1
-
-    def destroy(self) -> None:
-        """Release the participant of its own, if any."""
-        if self.writer is not None:
-            self.writer.destroy_node()
-            self.context.try_shutdown()

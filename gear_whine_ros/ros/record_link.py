@@ -1,12 +1,14 @@
 """The plant's link to the recorder, on a DDS participant of its own.
 
 /rig/record_block goes out and /recorder/progress comes in on a participant that
-carries nothing else. The record stream is reliable: a sample lost on its way (a full
-receive buffer on a loaded machine) is resent when the recorder asks, and until then
-the recorder's reader withholds every later sample. The request reaches the writer's
-participant; the plant's main participant also reads the controllers' commands, and
-once a controller's process is killed its receive thread can be held up for longer
-than a run, so the recording would stop at the lost sample (ros.taps).
+carries nothing else but the plant's /diagnostics (one participant more costs the
+real-time loop jitter: bench/graph.py). The record stream is reliable: a sample lost
+on its way (a full receive buffer on a loaded machine) is resent when the recorder
+asks, and until then the recorder's reader withholds every later sample. The request
+reaches the writer's participant; the plant's main participant also reads the
+controllers' commands, and once a controller's process is killed its receive thread
+can be held up for longer than a run, so the recording would stop at the lost sample
+(ros.taps).
 """
 
 from __future__ import annotations

@@ -272,9 +272,14 @@ def test_a_stalled_recorder_holds_the_lockstep_plant_within_its_window(
     from rosgraph_msgs.msg import Clock
 
     out = tmp_path / "stall"
+    # The plant's wait for the recorder ends at command_timeout; after the stall a lost
+    # sample's repair takes up to a heartbeat period (3 s): the default 5 s would not
+    # leave room for both here.
+    patient = tmp_path / "patient.yaml"
+    patient.write_text("plant_node:\n  ros__parameters:\n    command_timeout: 20.0\n")
     runs: list = []
     thread = threading.Thread(target=lambda: runs.append(run_rig(
-        "none", 1.5, out, domain_id=DOMAIN_STALL, echo=False)), daemon=True)
+        "none", 1.5, out, params=patient, domain_id=DOMAIN_STALL, echo=False)), daemon=True)
     with ros_domain(DOMAIN_STALL):
         node = rclpy.create_node("stall_watcher")
         latest: list[int] = []
@@ -299,7 +304,7 @@ def test_a_stalled_recorder_holds_the_lockstep_plant_within_its_window(
             try:
                 spin_for(0.5)  # what was on its way arrives
                 held = latest[-1]
-                spin_for(2.0)  # well inside command_timeout (5 s)
+                spin_for(2.0)
                 stood = latest[-1]
             finally:
                 os.kill(recorder, signal.SIGCONT)
