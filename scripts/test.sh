@@ -6,11 +6,19 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 jazzy_venv="$root/.venv-jazzy"
-# Its own process: set -e holds there (it does not inside a command tested with ||).
-GEAR_WHINE_VENV="$jazzy_venv" GEAR_WHINE_REQUIREMENTS="$root/requirements-jazzy.txt" \
-  bash "$root/scripts/venv.sh"
+# The two venvs' dependencies are installed side by side (downloads and unpacking
+# overlap; nothing is timed yet), the package into each one after the other. The Jazzy
+# venv in processes of its own: set -e holds there.
+jazzy_setup() {
+  GEAR_WHINE_VENV="$jazzy_venv" GEAR_WHINE_REQUIREMENTS="$root/requirements-jazzy.txt" \
+    bash "$root/scripts/venv.sh"
+}
+GEAR_WHINE_DEPS_ONLY=1 jazzy_setup &
+jazzy_deps=$!
 # shellcheck source=scripts/venv.sh
 source "$root/scripts/venv.sh"
+wait "$jazzy_deps"
+jazzy_setup
 cd "$root"
 ruff check .
 

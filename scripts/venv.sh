@@ -6,6 +6,8 @@
 #   GEAR_WHINE_VENV          the venv (default .venv)
 #   GEAR_WHINE_REQUIREMENTS  its pins (default requirements.txt, ROS 2 Kilted;
 #                            requirements-jazzy.txt for .venv-jazzy, ROS 2 Jazzy)
+#   GEAR_WHINE_DEPS_ONLY     1: the pinned dependencies only, not the package (the
+#                            editable install writes into the checkout: one at a time)
 # Inputs are environment variables, not arguments: a sourced script sees its caller's
 # arguments (test.sh's pytest options) as its own.
 set -euo pipefail
@@ -25,9 +27,11 @@ want="$(cat "$requirements" "$root/setup.py" "$root/setup.cfg" | sha256sum | cut
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "installing pinned dependencies ($requirements) into $venv" >&2
   "$venv/bin/python" -m pip install -q --disable-pip-version-check -r "$requirements"
-  # Editable install: the console command gear-whine and `python -m gear_whine_ros`.
-  "$venv/bin/python" -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e "$root"
-  echo "$want" > "$stamp"
+  if [ "${GEAR_WHINE_DEPS_ONLY:-0}" != 1 ]; then
+    # Editable install: the console command gear-whine and `python -m gear_whine_ros`.
+    "$venv/bin/python" -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e "$root"
+    echo "$want" > "$stamp"
+  fi
 fi
 export PATH="$venv/bin:$PATH"
 export GEAR_WHINE_VENV="$venv"

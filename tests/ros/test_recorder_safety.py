@@ -131,7 +131,7 @@ def _stamps(path: Path) -> list[int]:
     return bag.time_ns[bag.indices(DRIVE_TORQUE.name)].tolist()
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_a_stop_signal_gives_a_complete_bag_with_every_message(context, started,
                                                               tmp_path: Path, sig: int) -> None:
     out = tmp_path / "bag"
