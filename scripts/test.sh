@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Set up the venvs (pinned) and run the whole check: ruff, the test suite on ROS 2 Kilted
-# (.venv, requirements.txt), then the ROS tests that depend on the distribution
-# (pytest -m jazzy, tests/conftest.py) on ROS 2 Jazzy, the LTS (.venv-jazzy,
-# requirements-jazzy.txt). Extra arguments go to both pytest runs.
+# (.venv, requirements.txt: the ROS-free tests on two processes, then the ROS tests),
+# then the ROS tests that depend on the distribution (pytest -m jazzy, tests/conftest.py)
+# on ROS 2 Jazzy, the LTS (.venv-jazzy, requirements-jazzy.txt). Extra arguments go to
+# every pytest run.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 jazzy_venv="$root/.venv-jazzy"
@@ -23,8 +24,21 @@ cd "$root"
 ruff check .
 
 echo "== Kilted: pytest $* ($GEAR_WHINE_VENV) =="
+# The ROS-free tests on two processes (pytest-xdist), then the ROS tests one at a time:
+# their graphs keep wall-clock deadlines, and a second test's load would move them. An
+# extra -m replaces the split (both runs then select what it selects).
 kilted=0
-python -m pytest "$@" || kilted=$?
+python -m pytest -m "not ros" -n 2 "$@" || kilted=$?
+ros=0
+python -m pytest -m ros "$@" || ros=$?
+# Exit 5 is pytest's "no test selected": expected when the extra arguments pick only
+# tests of one kind (scripts/test.sh -k convergence), a failure when the whole suite ran.
+for part in kilted ros; do
+  if [ "${!part}" -eq 5 ] && [ "$#" -gt 0 ]; then
+    printf -v "$part" 0
+  fi
+done
+[ "$kilted" -ne 0 ] || kilted=$ros
 
 echo "== Jazzy: the distribution's ROS tests, pytest -m jazzy $* ($jazzy_venv) =="
 jazzy=0
