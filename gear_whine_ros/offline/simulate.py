@@ -337,7 +337,8 @@ def format_summary(s: dict[str, float]) -> str:
         f"steady torque T_s       {s['steady_torque_mean_nm']:10.3f} N m (mean)",
         f"simulated               {s['duration_s']:10.3f} s",
         f"wall time               {s['wall_time_s']:10.3f} s",
-        f"real-time factor        {s['real_time_factor']:10.2f} x",
+        # Significant digits: a run that compiled first (0.0025x) does not read 0.00x.
+        f"real-time factor        {s['real_time_factor']:10.3g} x",
     ]
     target = s["target_mesh_frequency_hz"]
     if abs(s["mesh_frequency_hz"] / target - 1.0) > SETPOINT_TOLERANCE:
