@@ -28,7 +28,19 @@ class DomainAllocator:
         return domain
 
 
-ROS_DOMAINS = DomainAllocator()  # the session's: test modules take theirs as they load
+def _session_allocator() -> DomainAllocator:
+    """The session's allocator; under pytest-xdist each worker gets a range of its own
+    (gw0, gw1, ...), so tests running side by side never share a domain."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    if not worker.startswith("gw") or workers <= 1:
+        return DomainAllocator()
+    size = (LAST_DOMAIN - FIRST_DOMAIN + 1) // workers
+    first = FIRST_DOMAIN + int(worker[2:]) * size
+    return DomainAllocator(first, first + size - 1)
+
+
+ROS_DOMAINS = _session_allocator()  # the session's: test modules take theirs as they load
 
 
 def node_env(domain: int) -> dict[str, str]:
