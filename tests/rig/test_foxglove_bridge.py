@@ -9,13 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from gear_whine_ros.bag.cdr_template import TYPESTORE, topic_template
+from gear_whine_ros.bag.cdr_template import TYPESTORE
 from gear_whine_ros.contract.topics import (
     DIAGNOSTICS,
-    FXLMS_WEIGHTS,
     LIVE_TOPICS,
     MESH,
-    MESH_FIELDS,
 )
 from gear_whine_ros.core.errors import ParameterError
 from gear_whine_ros.rig.foxglove_bridge import (
@@ -26,9 +24,9 @@ from gear_whine_ros.rig.foxglove_bridge import (
     header_stamp,
 )
 from tests.foxglove_ws import FoxgloveClient
+from tests.rig.payloads import template_payload
 
 TIMEOUT = 10.0  # [s] bound on every wait
-WEIGHT_FIELDS = ("w_cos_1", "w_sin_1", "w_cos_2", "w_sin_2", "w_cos_3", "w_sin_3")
 
 
 def _payload(spec, stamp_ns: int, value: float) -> bytes:
@@ -41,14 +39,7 @@ def _payload(spec, stamp_ns: int, value: float) -> bytes:
             t["builtin_interfaces/msg/Time"](*divmod(stamp_ns, 1_000_000_000)), "")
         message = t[spec.msgtype](header, [status])
         return bytes(TYPESTORE.serialize_cdr(message, spec.msgtype))
-    fields = MESH_FIELDS if spec is MESH else WEIGHT_FIELDS if spec is FXLMS_WEIGHTS else ()
-    template = topic_template(spec, fields)
-    data = bytearray(template.data)
-    if template.stamp_offset is not None:
-        struct.pack_into("<iI", data, template.stamp_offset, *divmod(stamp_ns, 1_000_000_000))
-    offset, _ = next(iter(template.fields.values()))
-    struct.pack_into("<d", data, offset, value)
-    return bytes(data)
+    return template_payload(spec, stamp_ns, value)
 
 
 def _listeners(port: int) -> set[str]:

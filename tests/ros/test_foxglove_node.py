@@ -10,7 +10,6 @@ from __future__ import annotations
 import queue
 import signal
 import socket
-import struct
 import subprocess
 import sys
 import threading
@@ -20,11 +19,11 @@ from pathlib import Path
 import pytest
 from rclpy.node import Node
 
-from gear_whine_ros.bag.cdr_template import topic_template
-from gear_whine_ros.contract.topics import GEAR_BEARING_IMU, LIVE_TOPICS, MESH, MESH_FIELDS
+from gear_whine_ros.contract.topics import GEAR_BEARING_IMU, LIVE_TOPICS, MESH
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.runtime import qos
 from tests.foxglove_ws import FoxgloveClient
+from tests.rig.payloads import template_payload
 from tests.ros.ros_domain import ros_domain
 from tests.support import ROS_DOMAINS, node_env
 
@@ -43,16 +42,6 @@ def _run(*params: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "gear_whine_ros.foxglove_node", "--ros-args",
                            *args], capture_output=True, text=True, timeout=60, env=_env(),
                           check=False)
-
-
-def _payload(spec, stamp_ns: int, value: float) -> bytes:
-    template = topic_template(spec, MESH_FIELDS if spec is MESH else ())
-    data = bytearray(template.data)
-    if template.stamp_offset is not None:
-        struct.pack_into("<iI", data, template.stamp_offset, *divmod(stamp_ns, 1_000_000_000))
-    offset, _ = next(iter(template.fields.values()))
-    struct.pack_into("<d", data, offset, value)
-    return bytes(data)
 
 
 @pytest.fixture(scope="module")
@@ -125,11 +114,11 @@ def test_published_messages_reach_the_client_unchanged(context, live_node) -> No
     client, topic_of = _subscribed_client(port)
     try:
         stamp = 12_345_678_901  # 12.345678901 s
-        imu_bytes = _payload(GEAR_BEARING_IMU, stamp, -3.5)
+        imu_bytes = template_payload(GEAR_BEARING_IMU, stamp, -3.5)
         got = _until(client, topic_of, GEAR_BEARING_IMU.name, lambda: imu.publish(imu_bytes))
         assert got.payload == imu_bytes and got.log_time == stamp
         # /rig/mesh has no header: the newest stamp forwarded before it (the imu's).
-        mesh_bytes = _payload(MESH, 0, 0.125)
+        mesh_bytes = template_payload(MESH, 0, 0.125)
         got = _until(client, topic_of, MESH.name, lambda: mesh.publish(mesh_bytes))
         assert got.payload == mesh_bytes and got.log_time == stamp
     finally:
@@ -145,12 +134,12 @@ def test_each_topic_is_forwarded_at_max_rate_at_most(context, live_node) -> None
     client, topic_of = _subscribed_client(port)
     try:
         base = 100_000_000_000
-        sent = {base: _payload(GEAR_BEARING_IMU, base, 0.0)}  # every message, by its stamp
+        sent = {base: template_payload(GEAR_BEARING_IMU, base, 0.0)}  # every message, by its stamp
         _until(client, topic_of, GEAR_BEARING_IMU.name, lambda: imu.publish(sent[base]))
         burst, start = 1.0, time.monotonic()  # [s] of publishing at about 1 kHz
         while (elapsed := time.monotonic() - start) < burst:
             stamp = base + 1 + int(elapsed * 1e9)
-            sent[stamp] = _payload(GEAR_BEARING_IMU, stamp, elapsed)
+            sent[stamp] = template_payload(GEAR_BEARING_IMU, stamp, elapsed)
             imu.publish(sent[stamp])
             time.sleep(0.001)
         received = []
