@@ -5,6 +5,7 @@ parameter files (gear_whine_ros.graph.plan), each node its own process, or with
 compose:=true the plant and its controllers in one (rig_container).
 """
 
+import os
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
@@ -15,6 +16,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from gear_whine_ros.core.config import qualified_name
+from gear_whine_ros.graph.dds_transport import realtime_transport
 from gear_whine_ros.graph.plan import (
     CLOCK_REMAP,
     FOXGLOVE,
@@ -38,6 +40,8 @@ def _graph(context):
     mode = LaunchConfiguration("mode").perform(context)
     # In real time the controllers take the machine's help too (core/realtime_setup.py).
     realtime = {"realtime": True} if mode == "realtime" else {}
+    # ... and loopback UDP instead of shared memory (graph/dds_transport.py).
+    env = realtime_transport(os.environ) if realtime else {}
     overrides = {
         PLANT.name: {"mode": mode,
                        "duration": float(LaunchConfiguration("duration").perform(context))},
@@ -67,7 +71,7 @@ def _graph(context):
                     name=proc.name if single else None, arguments=list(proc.arguments),
                     namespace=namespace if moved else None,
                     remappings=[CLOCK_REMAP] if moved else None,
-                    output="screen", parameters=[*files, merged])
+                    output="screen", parameters=[*files, merged], additional_env=env)
         launched.append(node)
         if PLANT in proc.members:
             # The run ends with the plant (its duration, or an error): launch then stops

@@ -47,7 +47,7 @@ JAZZY_FILES = tuple(TESTS / "ros" / name for name in (
     "test_block_wire.py", "test_messages.py", "test_parameters.py", "test_parameter_files.py",
     "test_runtime.py", "test_fxlms_node.py", "test_pid_node.py", "test_fxlms_observer.py",
     "test_can_drive_node.py", "test_recorder_start.py", "test_foxglove_node.py",
-    "test_replay.py", "test_namespaces.py", "test_diagnostics.py"))
+    "test_replay.py", "test_namespaces.py", "test_diagnostics.py", "test_loopback_udp_profile.py"))
 JAZZY_TESTS = ("test_lockstep_run_ends_cleanly_with_every_message[blocks]",)
 
 

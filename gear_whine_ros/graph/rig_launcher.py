@@ -32,6 +32,7 @@ import yaml
 
 from gear_whine_ros.core.config import qualified_name
 from gear_whine_ros.core.errors import GraphError, InputFileError, ParameterError
+from gear_whine_ros.graph.dds_transport import realtime_transport
 from gear_whine_ros.graph.plan import (
     GraphSetup,
     Process,
@@ -171,11 +172,13 @@ def _stop(node: NodeProcess) -> None:
         proc.stdout.close()
 
 
-def _environment(domain_id: int | None) -> dict[str, str]:
+def _environment(domain_id: int | None, realtime: bool = False) -> dict[str, str]:
     env = dict(os.environ)
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("ROS_DOMAIN_ID", "0")
+    if realtime:  # loopback UDP, no shared memory (graph/dds_transport.py)
+        env.update(realtime_transport(env))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # loopback only
     env["PYTHONUNBUFFERED"] = "1"
     return env
@@ -265,7 +268,7 @@ def run_rig(controller: str, duration: float, out: Path, mode: str = "lockstep",
     out = Path(out)
     files, setup = prepare(controller, duration, out, mode, rate, params, foxglove,
                            transport, block_size, namespace, profiles)
-    env = _environment(domain_id)
+    env = _environment(domain_id, realtime=mode == "realtime")
     run = RigRun(out, controller, setup)
     slowest = SLOWEST_LOCKSTEP if mode == "lockstep" else 0.5
     limit = setup.plant.startup_timeout + 30.0 + duration / slowest
