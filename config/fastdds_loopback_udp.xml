@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  Fast DDS participant profile of a real-time rig (graph/realtime_transport.py): UDP on
+  Fast DDS participant profile of a real-time rig (graph/dds_transport.py): UDP on
   the loopback interface only, discovery by unicast to the local ports of participants
   0..31 of the domain, no shared-memory transport.
 
@@ -8,8 +8,8 @@
   ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) a participant's user data stopped for about
   0.3 s, now and then, while another participant joined the domain: the controllers
   heard no sensor block and the plant no command for 142 blocks at 500 Hz (docs/graph.md,
-  Fast DDS transport). Over loopback UDP none did. Loopback only, as the rig's own
-  LOCALHOST default: nothing leaves the machine.
+  "The DDS transport of a real-time graph"). Over loopback UDP none did. Loopback only,
+  as the rig's own LOCALHOST default: nothing leaves the machine.
 -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>
