@@ -6,8 +6,8 @@ for about 0.3 s while another participant joined the domain (the graph's own at 
 a viewer or `ros2 topic echo` later): the controllers heard no sensor block, the plant
 no command, and the ripple faded. Over loopback UDP it did not happen (docs/graph.md,
 "The DDS transport of a real-time graph": the counts). config/fastdds_loopback_udp.xml
-is that transport, loopback only as LOCALHOST is; rmw_fastrtps takes a profile's transports only with
-ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT.
+is that transport, loopback only as LOCALHOST is; rmw_fastrtps takes a profile's
+transports only with ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT.
 
 Lock-step graphs keep the default: they wait for every answer, a pause costs them time,
 not a deadline. A user's own Fast DDS profile file, another RMW, or another discovery
