@@ -34,12 +34,18 @@ print(len(got), len(maps))
 
 
 def test_two_nodes_with_the_profile_talk_without_shared_memory() -> None:
-    env = {**node_env(DOMAIN), **realtime_transport(node_env(DOMAIN))}
+    base = node_env(DOMAIN)
+    env = {**base, **realtime_transport(base)}
     talker = subprocess.Popen([sys.executable, "-c", PEER, "talker"], env=env,
                               stdout=subprocess.PIPE, text=True)
-    listener = subprocess.run([sys.executable, "-c", PEER, "listener"], env=env,
-                              capture_output=True, text=True, timeout=60, check=True)
-    talked, _ = talker.communicate(timeout=60)
+    try:
+        listener = subprocess.run([sys.executable, "-c", PEER, "listener"], env=env,
+                                  capture_output=True, text=True, timeout=60, check=True)
+        talked, _ = talker.communicate(timeout=60)
+    finally:
+        if talker.poll() is None:  # the listener failed: end the talker we started
+            talker.kill()
+            talker.wait(timeout=10)
     received, mapped = map(int, listener.stdout.split())
     assert received > 10, listener.stderr
     assert mapped == 0 and talked.split()[1] == "0"  # no shared-memory transport
