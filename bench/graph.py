@@ -114,8 +114,12 @@ def realtime(seconds: float, blocks: list[int], rates: list[float], runs: int,
              load: int) -> None:
     for label, transport, size in _setups(blocks):
         best = None
-        for rate in sorted((r for r in rates if r / (size or 1) <= MAX_BLOCK_RATE),
-                           reverse=True):
+        tried = sorted((r for r in rates if r / (size or 1) <= MAX_BLOCK_RATE), reverse=True)
+        if not tried:
+            print(f"realtime, {label}: no rate of at most {MAX_BLOCK_RATE:g} blocks/s "
+                  "asked for, not run", flush=True)
+            continue
+        for rate in tried:
             # Every run of the series, not the best one: a VM's steal time varies.
             verdicts = [_realtime_run(label, transport, size, rate, seconds, load)
                         for _ in range(runs)]

@@ -2,7 +2,8 @@
 
 The graph `gear-whine rig` starts, for a full ROS 2 install: the same processes and
 parameter files (gear_whine_ros.graph.plan), each node its own process, or with
-compose:=true the plant and its controllers in one (rig_container).
+compose:=true the plant and its controllers in one (rig_container); by default a
+lock-step run of samples transport is (plan.composed_by_default).
 """
 
 import os
@@ -25,6 +26,8 @@ from gear_whine_ros.graph.plan import (
     PLANT,
     RECORDER,
     check_namespace,
+    files_transport,
+    launch_compose,
     parameter_files,
     processes,
 )
@@ -57,7 +60,10 @@ def _graph(context):
         value = LaunchConfiguration(name).perform(context)
         if value:
             shared[name] = int(value) if name == "block_size" else value
-    compose = LaunchConfiguration("compose").perform(context).lower() == "true"
+    # The transport of the run: the argument's, else the files' (rig.yaml names one).
+    chosen = shared.get("transport") or files_transport(tuple(Path(f) for f in files),
+                                                        namespace)
+    compose = launch_compose(LaunchConfiguration("compose").perform(context), chosen, mode)
     launched = []
     for proc in processes(controller, foxglove=bool(port), compose=compose):
         # A container's nodes each read their own sections of the files; the overrides
@@ -99,9 +105,10 @@ def generate_launch_description():
         DeclareLaunchArgument("namespace", default_value="/",
                               description="ROS 2 namespace of every node and topic, "
                                           "e.g. /rig1"),
-        DeclareLaunchArgument("compose", default_value="false",
+        DeclareLaunchArgument("compose", default_value="auto",
                               description="true: the plant and its controllers in one "
-                                          "process (rig_container)"),
+                                          "process (rig_container); auto: true in "
+                                          "lock-step with samples transport"),
         DeclareLaunchArgument("foxglove", default_value="",
                               description="port of the Foxglove live view on 127.0.0.1 "
                                           "(empty: no live view)"),

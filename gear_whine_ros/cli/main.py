@@ -205,9 +205,11 @@ def _parser() -> argparse.ArgumentParser:
                           "rigs of different namespaces share a domain without cross-talk")
     _transport_arguments(rig)
     _profile_arguments(rig)
-    rig.add_argument("--compose", action="store_true",
+    rig.add_argument("--compose", action=argparse.BooleanOptionalAction, default=None,
                      help="the plant, PID and FxLMS nodes in one process (rig_container, "
-                          "as a ROS 2 component container): no process switch per message")
+                          "as a ROS 2 component container): no process switch per message "
+                          "(default: composed in lock-step with samples transport, else a "
+                          "process per node)")
     rig.add_argument("--quiet", action="store_true", help="no live node output")
     rig.add_argument("--foxglove", type=_port, nargs="?", const=8765, metavar="PORT",
                      help="also start the Foxglove live view (foxglove_node) on "

@@ -122,6 +122,31 @@ CONTAINER = "rig_container"
 COMPOSABLE = frozenset({"plant_node", "pid_node", "fxlms_node"})
 
 
+def composed_by_default(transport: str, mode: str) -> bool:
+    """Whether a graph runs its plant and controllers in one process (rig_container) when
+    the user does not say: in lock-step with samples transport. A lock-step tick there is
+    three DDS hops, each a process to wake (0.21x real time at 10 kHz as processes, 0.66x
+    composed, docs/graph.md). Blocks keep a process per node (1.8x as processes already),
+    and so does real time: each node there has its own priority and CPU, and a controller
+    that dies leaves the plant to fade its ripple."""
+    return transport == "samples" and mode == "lockstep"
+
+
+def files_transport(files: tuple[Path, ...], namespace: str = "/") -> str:
+    """The transport these parameter files give the plant (rig.yaml names one), read
+    without the parameter classes, so the launch file compiles nothing."""
+    params = load_parameter_files(files, NODE_NAMES, None, check_namespace(namespace))
+    return params[PLANT.name]["transport"]
+
+
+def launch_compose(value: str, transport: str, mode: str) -> bool:
+    """The launch file's `compose:=`: true, false, or auto (composed_by_default)."""
+    choice = value.strip().lower()
+    if choice not in ("true", "false", "auto"):
+        raise ParameterError(f"compose:={value!r}: true, false or auto")
+    return composed_by_default(transport, mode) if choice == "auto" else choice == "true"
+
+
 def processes(controller: str, foxglove: bool = False,
               compose: bool = False) -> tuple[Process, ...]:
     """The processes of a setup in start order. compose: the plant and its controllers in

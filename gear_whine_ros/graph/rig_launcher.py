@@ -37,6 +37,7 @@ from gear_whine_ros.graph.plan import (
     GraphSetup,
     Process,
     check_namespace,
+    composed_by_default,
     load_graph_parameters,
     parameter_files,
     processes,
@@ -256,18 +257,21 @@ def run_rig(controller: str, duration: float, out: Path, mode: str = "lockstep",
             rate: float | None = None, params: Path | None = None,
             domain_id: int | None = None, echo: bool = True,
             foxglove: int | None = None, transport: str | None = None,
-            block_size: int | None = None, compose: bool = False,
+            block_size: int | None = None, compose: bool | None = None,
             namespace: str = "/", profiles: dict[str, str] | None = None) -> RigRun:
     """Start the graph, wait for the plant to finish, stop the rest; see the module doc.
 
     foxglove: a port to run the live view (foxglove_node) on as well; None: without.
     transport, block_size: None keeps the parameter files' (transport.py).
-    compose: the plant and its controllers in one process (rig_container).
+    compose: the plant and its controllers in one process (rig_container); None: as
+    plan.composed_by_default says for the transport and mode.
     namespace: every node's (and so every topic's) ROS 2 namespace; "/" is the root.
     """
     out = Path(out)
     files, setup = prepare(controller, duration, out, mode, rate, params, foxglove,
                            transport, block_size, namespace, profiles)
+    if compose is None:
+        compose = composed_by_default(setup.transport.transport, mode)
     env = _environment(domain_id, realtime=mode == "realtime")
     run = RigRun(out, controller, setup)
     slowest = SLOWEST_LOCKSTEP if mode == "lockstep" else 0.5

@@ -14,9 +14,13 @@ from gear_whine_ros.control.pid import PidGains
 from gear_whine_ros.core.errors import ParameterError
 from gear_whine_ros.graph.plan import (
     CONTROLLER_SETUPS,
+    composed_by_default,
+    files_transport,
+    launch_compose,
     load_graph_parameters,
     nodes,
     parameter_files,
+    processes,
     validate,
 )
 from gear_whine_ros.physics.parameters import RigParameters
@@ -45,6 +49,37 @@ def test_node_order_puts_the_plant_last_and_the_fxlms_only_with_a_controller() -
                                            "plant_node"]
     with pytest.raises(ParameterError, match="controller 'D'"):
         nodes("D")
+
+
+def test_a_container_holds_the_plant_and_its_controllers_and_lockstep_samples_compose(
+) -> None:
+    composed = processes("B", compose=True)
+    assert [p.name for p in composed] == ["recorder_node", "rig_container"]
+    assert composed[-1].arguments == ("pid_node", "fxlms_node", "plant_node")
+    assert [p.name for p in processes("B")] == [n.name for n in nodes("B")]
+    assert composed_by_default("samples", "lockstep")
+    assert not composed_by_default("samples", "realtime")
+    assert not composed_by_default("blocks", "lockstep")
+
+
+@pytest.mark.parametrize(("value", "transport", "mode", "composed"), [
+    ("auto", "samples", "lockstep", True), ("auto", "samples", "realtime", False),
+    ("auto", "blocks", "lockstep", False), ("True", "blocks", "realtime", True),
+    ("false", "samples", "lockstep", False)])
+def test_the_launch_files_compose_argument(value: str, transport: str, mode: str,
+                                           composed: bool) -> None:
+    assert launch_compose(value, transport, mode) is composed
+
+
+def test_a_compose_argument_that_is_no_choice_is_refused() -> None:
+    with pytest.raises(ParameterError, match="compose:='yes': true, false or auto"):
+        launch_compose("yes", "blocks", "lockstep")
+
+
+def test_the_launch_file_reads_the_transport_of_the_files(tmp_path: Path) -> None:
+    assert files_transport(parameter_files("B")) == "blocks"
+    extra = _file(tmp_path, "/rig1/plant_node:\n  ros__parameters:\n    transport: samples\n")
+    assert files_transport((*parameter_files("B"), extra), "/rig1") == "samples"
 
 
 def _file(tmp_path: Path, text: str) -> Path:
@@ -106,7 +141,8 @@ def test_the_setups_are_the_controllers() -> None:
 def test_reading_the_graph_compiles_nothing() -> None:
     """What the launch file uses loads no numba, scipy or ROS (a fresh interpreter)."""
     probe = ("import sys; from gear_whine_ros.graph import plan as graph; "
-             "graph.processes('B', foxglove=True, compose=True); graph.parameter_files('B'); "
+             "graph.processes('B', foxglove=True, compose=True); "
+             "graph.files_transport(graph.parameter_files('B')); "
              "print(sorted({'numba', 'scipy', 'rclpy'} & set(sys.modules)))")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                          timeout=60, check=True, cwd=Path(__file__).resolve().parents[2])

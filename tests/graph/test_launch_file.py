@@ -16,6 +16,7 @@ def test_launch_file_takes_nodes_and_parameter_files_from_graph() -> None:
                for a in n.names}
     assert ("gear_whine_ros.graph.plan", "processes") in imports
     assert ("gear_whine_ros.graph.plan", "parameter_files") in imports
+    assert ("gear_whine_ros.graph.plan", "launch_compose") in imports  # compose:=auto
     functions = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
     assert "generate_launch_description" in functions
     # No node names spelled out in the launch file: they come from graph.plan.processes().

@@ -65,9 +65,9 @@ def transport(request: pytest.FixtureRequest) -> Transport:
 @pytest.fixture(scope="module")
 def lockstep_b(tmp_path_factory: pytest.TempPathFactory, transport: Transport):
     out = tmp_path_factory.mktemp("rig") / "b"
-    # Samples transport in one process: a lock-step tick there is three DDS hops.
+    # Samples transport in lock-step is composed by default (plan.composed_by_default).
     return run_rig("B", DURATION, out, domain_id=DOMAIN_LOCKSTEP, echo=False,
-                   transport=transport.transport, compose=not transport.blocks)
+                   transport=transport.transport)
 
 
 @pytest.fixture(scope="module")
@@ -86,6 +86,8 @@ def test_lockstep_run_ends_cleanly_with_every_message(lockstep_b, transport) -> 
     assert lockstep_b.exit_codes == {"recorder_node": 0, "pid_node": 0, "fxlms_node": 0,
                                      "plant_node": 0}, (lockstep_b.out / "logs")
     assert (lockstep_b.out / "logs" / "plant_node.pid").is_file()
+    assert (lockstep_b.out / "logs" / "rig_container.log").is_file() == \
+        (transport.transport == "samples")
     assert lockstep_b.summary["ticks"] == TICKS
     data = read_rig_bag(lockstep_b.bag)
     for spec in TICK_TOPICS:
@@ -208,7 +210,7 @@ def test_lockstep_is_deterministic(lockstep_b, transport: Transport, tmp_path: P
     """A second run, 0.2 s past the FxLMS's start at 0.5 s, equals the first sample for
     sample: the controller's adaptation included."""
     again = run_rig("B", 0.7, tmp_path / "again", domain_id=DOMAIN_REPEAT, echo=False,
-                    transport=transport.transport, compose=not transport.blocks)
+                    transport=transport.transport)
     first, second = read_rig_bag(lockstep_b.bag), read_rig_bag(again.bag)
     n = again.summary["ticks"]
     assert n == 7000
