@@ -125,8 +125,8 @@ COMPOSABLE = frozenset({"plant_node", "pid_node", "fxlms_node"})
 def composed_by_default(transport: str, mode: str) -> bool:
     """Whether a graph runs its plant and controllers in one process (rig_container) when
     the user does not say: in lock-step with samples transport. A lock-step tick there is
-    three DDS hops, each a process to wake (0.21x real time at 10 kHz as processes, 0.66x
-    composed, docs/graph.md). Blocks keep a process per node (1.8x as processes already),
+    three DDS hops, each a process to wake (0.2x real time at 10 kHz as processes, 0.5-0.7x
+    composed, docs/graph.md). Blocks keep a process per node (1.8-2.9x as processes),
     and so does real time: each node there has its own priority and CPU, and a controller
     that dies leaves the plant to fade its ripple."""
     return transport == "samples" and mode == "lockstep"
