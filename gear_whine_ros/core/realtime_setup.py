@@ -28,6 +28,7 @@ import ctypes
 import ctypes.util
 import gc
 import os
+import pwd
 import resource
 from collections.abc import Iterator
 
@@ -83,9 +84,20 @@ def libc() -> ctypes.CDLL:
     return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
 
 
+def limits_user() -> str:
+    """This process's user as a limits.conf line names it: the account's name, or a uid
+    range `uid:uid` where the uid has none (pam_limits(8) takes both). From the real
+    uid, not $USER, which setpriv, su or a service manager may leave as another user's."""
+    uid = os.getuid()
+    try:
+        return pwd.getpwuid(uid).pw_name
+    except KeyError:
+        return f"{uid}:{uid}"
+
+
 def priority_refused(priority: int, exc: BaseException) -> str:
     """One line: SCHED_FIFO refused, the limit that says so and what would allow it."""
-    user = os.environ.get("USER") or str(os.getuid())
+    user = limits_user()
     return (f"no real-time priority (SCHED_FIFO {priority}: {exc.strerror or exc}): the "
             f"rtprio limit is {rtprio_text()} (ulimit -r); allow it with root, "
             f"CAP_SYS_NICE, or the /etc/security/limits.conf line '{user} - rtprio 99'; "
@@ -95,7 +107,7 @@ def priority_refused(priority: int, exc: BaseException) -> str:
 def lock_memory() -> str | None:
     """mlockall(MCL_CURRENT | MCL_FUTURE); None, or one line saying why not. Only where
     nothing limits it (may_lock_memory)."""
-    user = os.environ.get("USER") or str(os.getuid())
+    user = limits_user()
     if not may_lock_memory():
         return (f"memory not locked: the memlock limit is {memlock_text()} (ulimit -l), "
                 "which the process would outgrow; allow it with root, or the "

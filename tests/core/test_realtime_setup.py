@@ -43,7 +43,7 @@ def _child(priority: int, cpu: int, alone: bool = False, user: str | None = None
     cmd = [sys.executable, "-c", CHILD, str(priority), str(cpu), str(int(alone))]
     if user is not None:
         cmd = ["setpriv", f"--reuid={user}", "--regid=nogroup", "--clear-groups", *cmd]
-    env = {**os.environ, "USER": "nobody" if user else "root"}
+    env = {**os.environ, "USER": "root"}  # as setpriv leaves it: the line names the uid's
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=60, env=env,
                          cwd="/", check=False)
     assert run.returncode == 0, run.stderr
@@ -83,3 +83,9 @@ def test_without_limits_each_refusal_is_one_line_naming_it() -> None:
     assert memory.startswith("memory not locked: the memlock limit is")
     assert "(ulimit -l)" in memory and "'nobody - memlock unlimited'" in memory
     assert all("\n" not in line for line in got["said"])
+
+
+@pytest.mark.skipif(not ROOT, reason="needs root to run a child as another user")
+def test_a_uid_without_a_name_is_named_as_a_uid_range() -> None:
+    got = _child(30, NOT_PINNED, user="54321")  # no account has it here
+    assert "limits.conf line '54321:54321 - rtprio 99'" in got["said"][0]

@@ -20,7 +20,7 @@ DOMAIN_ID = ROS_DOMAINS.new()
 def _as_nobody(*args: str) -> subprocess.CompletedProcess:
     # The interpreter is started with this one's environment: the ROS wheels' bootstrap
     # has set it up already (it would re-execute the interpreter otherwise).
-    env = {**node_env(DOMAIN_ID), "USER": "nobody", "HOME": "/tmp"}
+    env = {**node_env(DOMAIN_ID), "HOME": "/tmp"}
     return subprocess.run(["setpriv", "--reuid=nobody", "--regid=nogroup", "--clear-groups",
                            sys.executable, *args], env=env, cwd="/", capture_output=True,
                           text=True, timeout=120, check=False)
