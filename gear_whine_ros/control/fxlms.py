@@ -64,6 +64,7 @@ N_COEF = 10
 S_ENABLED, S_FROZEN, S_RAMP, S_LAST, S_NAN, S_MEAN, S_MEAN_SET, S_DIVERGED, S_SPEED = range(9)
 S_SATURATION, S_BAD_RUN, S_HOLD_RAMP = 9, 10, 11
 N_STATUS = 12
+MAX_MEAN_SAMPLES = 100_000  # bounds the mesh-period mean's history at a near stand-still
 GEAR_JOINT = 1  # the reference's angle: the gear's encoder (JOINT_NAMES index)
 SATURATION_WINDOW = 0.05  # [s] running average of "at the limit"
 SATURATION_SHARE = 0.2  # above this share of the time at the limit: diverged
@@ -234,13 +235,16 @@ def weight_fields(harmonics: tuple[int, ...] | np.ndarray) -> tuple[str, ...]:
 def fxlms_block(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.ndarray,
                 tim: np.ndarray, w: np.ndarray, s: np.ndarray, theta_g: np.ndarray,
                 speed_g: np.ndarray, error: np.ndarray, first_tick: int,
-                enable_at: int) -> None:
+                enable_at: int, trace: np.ndarray) -> None:
     """fxlms_update for every sample of a block; first_tick: the index of its first sample
-    (from 1, as its stamp k T), the controller switching on at tick enable_at."""
+    (from 1, as its stamp k T), the controller switching on at tick enable_at; trace[k]:
+    the weights after sample k."""
     for k in range(theta_g.shape[0]):
         if first_tick + k >= enable_at:
             s[S_ENABLED] = 1.0
         fxlms_update(c, harmonics, tf, tre, tim, w, s, theta_g[k], speed_g[k], error[k])
+        for i in range(w.shape[0]):
+            trace[k, i] = w[i]
 
 
 @kernel_jit
@@ -306,6 +310,10 @@ class FxlmsController:
         self.weights = np.zeros(2 * len(config.harmonics))
         self.status = np.zeros(N_STATUS)
         self.status[S_HOLD_RAMP] = 1.0
+        self.period = period
+        # The weights after each of the latest samples, newest last (update_block), for
+        # the mesh-period mean that harmonic_ripple sends.
+        self.recent = np.zeros((0, len(self.weights)))
 
     @property
     def enabled(self) -> bool:
@@ -359,16 +367,48 @@ class FxlmsController:
     def update_block(self, theta_g: np.ndarray, speed_g: np.ndarray, error: np.ndarray,
                      first_tick: int, enable_at: int) -> None:
         """update() for each sample of a block (ticks from first_tick, on at enable_at)."""
+        trace = np.empty((len(theta_g), len(self.weights)))
         fxlms_block(self.coefficients, self.harmonics, self.table_f, self.table_re,
                     self.table_im, self.weights, self.status,
                     # Copies: a received block's columns are read-only views, another
                     # numba specialisation to compile at the first block.
                     *(np.array(x, dtype=np.float64) for x in (theta_g, speed_g, error)),
-                    first_tick, enable_at)
+                    first_tick, enable_at, trace)
+        keep = self._mesh_period_samples() + 1
+        self.recent = np.concatenate([self.recent, trace])[-keep:]
+
+    def _mesh_period_samples(self) -> int:
+        """Samples in one mesh period at the filtered speed (1 before it is known)."""
+        speed = abs(float(self.status[S_SPEED]))
+        teeth = float(self.coefficients[C_TEETH])
+        if not (math.isfinite(speed) and speed > 0):
+            return 1
+        return max(1, min(math.ceil(2 * math.pi / (speed * teeth * self.period)),
+                          MAX_MEAN_SAMPLES))
+
+    def mesh_period_mean(self) -> np.ndarray:
+        """The weights averaged over the last mesh period of samples (a fractional last
+        sample makes the length exact). The weights move at multiples of the mesh
+        frequency: the error's other orders times the references. This mean nulls those
+        motions, which a block's one set of coefficients would otherwise alias into
+        tones at the orders +- the block rate. It delays the adaptation by half a mesh
+        period, against a time constant of 2 / step_size."""
+        speed = abs(float(self.status[S_SPEED]))
+        teeth = float(self.coefficients[C_TEETH])
+        if len(self.recent) < 2 or not (math.isfinite(speed) and speed > 0):
+            return self.weights.copy()
+        length = min(2 * math.pi / (speed * teeth * self.period), len(self.recent))
+        whole = int(length)
+        part = length - whole
+        window = np.ones(whole + (1 if part > 0 else 0))
+        if part > 0:
+            window[0] = part  # the oldest sample, partly
+        rows = self.recent[-len(window):]
+        return window @ rows / window.sum()
 
     def harmonic_ripple(self, time: float) -> HarmonicRipple:
         """The weights as the motor's harmonic command, in force from `time` [s]: the
         ripple of update()'s output, phase z_g theta_g of the gear (JOINT_NAMES[1])."""
-        return HarmonicRipple(time, self.harmonics.copy(), self.weights.copy(), GEAR_JOINT,
+        return HarmonicRipple(time, self.harmonics.copy(), self.mesh_period_mean(), GEAR_JOINT,
                               float(self.coefficients[C_TEETH]), output_gain(self.status),
                               self.config.output_limit)

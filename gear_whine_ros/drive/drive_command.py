@@ -6,11 +6,23 @@ the ripple they describe at the frame's own time: the phase joint's angle extrap
 from the last sample (angle + speed * elapsed), taken at the middle of the frame's
 hold (the drive holds a frame's torque until the next one), so the hold adds no delay.
 The frame rate is then set by the bus, not by the sample rate.
+
+A new set of coefficients does not step the torque: the frames ramp the coefficients
+from those in force when it arrives to the new ones across the interval the last set
+came after (one control period; at most MAX_RAMP), as the plant's motor ramps them
+across a block (physics/kernel.run_block). Stepped once per block, the coefficients
+would put tones at the orders +- the block rate into the ripple.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
+import numpy as np
+
 from gear_whine_ros.physics.motor import HarmonicRipple, harmonic_value
+
+MAX_RAMP = 0.05  # [s] a set after a longer silence ramps over this (the stale bound)
 
 
 class DriveCommand:
@@ -22,6 +34,8 @@ class DriveCommand:
         self.frame_period = frame_period
         self.value: float | None = None
         self.ripple: HarmonicRipple | None = None
+        self.start: np.ndarray | None = None  # the coefficients the ramp starts from
+        self.ramp = 0.0  # [s]
         self.angle = self.speed = self.since = 0.0
 
     def torque(self, value: float) -> None:
@@ -31,13 +45,31 @@ class DriveCommand:
     def harmonic(self, ripple: HarmonicRipple, angle: float, speed: float,
                  now: float) -> None:
         """Coefficients, with the phase joint's angle [rad] and speed [rad/s] of the
-        sample they answer, taken as holding at `now` [s] of the frames' clock."""
+        sample they answer, taken as holding at `now` [s] of the frames' clock; the
+        frames ramp to them from the coefficients in force at `now`."""
+        was = self.ripple
+        same = (was is not None and was.joint == ripple.joint and was.teeth == ripple.teeth
+                and np.array_equal(was.orders, ripple.orders))
+        if same:
+            # Both scaled by the new gain in `at`: the old gain folded in.
+            scale = was.gain / ripple.gain if ripple.gain > 0 else 0.0
+            self.start = self._weights(now) * scale
+            self.ramp = min(max(now - self.since, 0.0), MAX_RAMP)
+        else:  # a first set, or another layout: the ripple rises from zero
+            self.start = np.zeros(len(ripple.weights))
+            self.ramp = self.frame_period
         self.ripple, self.value = ripple, None
         self.angle, self.speed, self.since = angle, speed, now
+
+    def _weights(self, now: float) -> np.ndarray:
+        """The coefficients in force at `now` [s] (the ramp's progress)."""
+        done = 1.0 if self.ramp <= 0 else min(max((now - self.since) / self.ramp, 0.0), 1.0)
+        return self.start + done * (self.ripple.weights - self.start)
 
     def at(self, now: float) -> float | None:
         """The torque [N m] of a frame sent at `now` [s]; None before any command."""
         if self.ripple is None:
             return self.value
-        middle = now + 0.5 * self.frame_period - self.since
-        return harmonic_value(self.ripple, self.angle + self.speed * middle)
+        middle = now + 0.5 * self.frame_period
+        ramped = dataclasses.replace(self.ripple, weights=self._weights(middle))
+        return harmonic_value(ramped, self.angle + self.speed * (middle - self.since))

@@ -320,7 +320,8 @@ def _block_batches(plant: Plant, pid: PidSpeedController, fxlms: FxlmsController
         take_in(joiner.add(np.arange(first, first + block_size) * plant.period, rows,
                            applied))
         if fxlms is not None and weights_due(first, first + block_size - 1):
-            assembler.add_weights(tick_stamp(plant.ticks, plant.period), fxlms.weights)
+            # The coefficients sent (the FxLMS's mesh-period mean), as the node reports.
+            assembler.add_weights(tick_stamp(plant.ticks, plant.period), loop.ripple.weights)
         if assembler.complete - assembler.written >= batch_ns:
             yield assembler.take()
     take_in(joiner.close(loop.applied_now()))

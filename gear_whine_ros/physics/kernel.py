@@ -510,25 +510,32 @@ def harmonic_sum(orders: np.ndarray, w: np.ndarray, phase: float) -> float:
 
 @kernel_inline
 def _harmonic(y: np.ndarray, daq: np.ndarray, p: np.ndarray, orders: np.ndarray,
-              w: np.ndarray, joint: int, teeth: float, gain: float, limit: float) -> float:
-    """The synthesised ripple at state y: clip(gain * harmonic_sum, +-limit)."""
-    u = gain * harmonic_sum(orders, w, teeth * joint_angle(y, daq, p, joint))
+              w: np.ndarray, w_from: np.ndarray, r: float, joint: int, teeth: float,
+              gain: float, limit: float) -> float:
+    """The synthesised ripple at state y: clip(gain * harmonic_sum, +-limit), with the
+    coefficients r of the way from w_from to w (the sum is linear in them)."""
+    phase = teeth * joint_angle(y, daq, p, joint)
+    total = harmonic_sum(orders, w, phase)
+    if r < 1.0:
+        total = r * total + (1.0 - r) * harmonic_sum(orders, w_from, phase)
+    u = gain * total
     return min(max(u, -limit), limit)
 
 
 @kernel_jit
 def harmonic_ripple(y: np.ndarray, daq: np.ndarray, p: np.ndarray, orders: np.ndarray,
-                    w: np.ndarray, joint: int, teeth: float, gain: float,
-                    limit: float) -> float:
+                    w: np.ndarray, w_from: np.ndarray, r: float, joint: int, teeth: float,
+                    gain: float, limit: float) -> float:
     """The ripple run_block synthesises at state y (before the fade)."""
-    return _harmonic(y, daq, p, orders, w, joint, teeth, gain, limit)
+    return _harmonic(y, daq, p, orders, w, w_from, r, joint, teeth, gain, limit)
 
 
 @kernel_jit
 def run_block(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_l: float,
               p: np.ndarray, kx: np.ndarray, kc: np.ndarray, kz: np.ndarray, work: np.ndarray,
               steady: float, fade0: float, fade_step: float, mode: int, orders: np.ndarray,
-              w: np.ndarray, joint: int, teeth: float, gain: float, limit: float,
+              w: np.ndarray, w_from: np.ndarray, joint: int, teeth: float, gain: float,
+              limit: float,
               held_at: np.ndarray, held_value: np.ndarray, held_before: float,
               extra: np.ndarray, rows: np.ndarray, applied: np.ndarray, mc: np.ndarray,
               ms: np.ndarray) -> int:
@@ -537,8 +544,11 @@ def run_block(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_l: float,
     M_d = T_s + u at each of the `steps` RK4 steps of a period, held over the step
     (the inverter's own update rate), with the ripple u by `mode`:
 
-    * RIPPLE_HARMONIC: u = clip(gain * harmonic_sum(orders, w, teeth theta_joint),
-      +-limit), synthesised from the motor's own angle (joint_angle) at the step;
+    * RIPPLE_HARMONIC: u = clip(gain * harmonic_sum(orders, w_s, teeth theta_joint),
+      +-limit), synthesised from the motor's own angle (joint_angle) at the step, with
+      the coefficients w_s = w_from + (w - w_from) (s + 1) / S ramped from the set in
+      force before the call to the new one across its S physics steps (s = 0 .. S - 1):
+      an inverter ramping its set-points, so a new set makes no step in the torque;
     * RIPPLE_HELD: u = the latest held_value whose held_at (physics-step index within
       this call, increasing) has been reached, held_before until the first;
     * RIPPLE_NONE: u = 0;
@@ -552,6 +562,7 @@ def run_block(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_l: float,
     taken = 0
     held = held_before
     next_held = 0
+    ramp = 1.0 / (rows.shape[0] * steps)
     for i in range(rows.shape[0]):
         _start_period(y, daq, p)
         fade = min(max(fade0 - fade_step * i, 0.0), 1.0)
@@ -559,7 +570,8 @@ def run_block(y: np.ndarray, daq: np.ndarray, steps: int, h: float, m_l: float,
             s = i * steps + j
             u = 0.0
             if mode == RIPPLE_HARMONIC:
-                u = _harmonic(y, daq, p, orders, w, joint, teeth, gain, limit) * fade
+                u = _harmonic(y, daq, p, orders, w, w_from, (s + 1) * ramp, joint, teeth,
+                              gain, limit) * fade
             elif mode == RIPPLE_HELD:
                 while next_held < held_at.shape[0] and held_at[next_held] <= s:
                     held = held_value[next_held]

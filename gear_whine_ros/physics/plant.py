@@ -124,6 +124,8 @@ class Plant:
         self._block_rows = np.zeros((0, kn.N_OUT))
         self._block_applied = np.zeros((0, 3))
         self._held = 0.0  # [N m] the held ripple sample in force (HeldRipple)
+        self._in_force: HarmonicRipple | None = None  # the coefficients a ramp starts from
+        self._ramp_steps = 1  # physics steps of the last block: its ramp's length
         self.ticks = 0
         self.substeps_taken = 0
         self._check_friction_range()
@@ -162,6 +164,8 @@ class Plant:
             self.daq[kn.DAQ_INTEGRALS + 2 * j + 1] = value * t
         self.ticks = 0
         self._held = 0.0
+        self._in_force = None
+        self._ramp_steps = 1
         self.load_torque = self.at_start.load_torque
         self.sensors = SensorModel(self.sensor_params, self.period)  # its noise from the seed
         self.motor_c = self.inverter_params.coefficients(self.h)
@@ -232,8 +236,12 @@ class Plant:
         self.substeps_taken += kn.run_block(
             self.state, self.daq, self.steps, self.h, self.load_torque, self.p,
             self.kx, self.kc, self.kz, self.work, command.steady, command.fade0,
-            command.fade_step, mode, orders, w, joint, teeth, gain, limit, at, held, before,
-            extra, rows, applied, self.motor_c, self.motor_s)
+            command.fade_step, mode, orders, w, self._ramp_start(command.ripple), joint,
+            teeth, gain, limit, at, held, before, extra, rows, applied, self.motor_c,
+            self.motor_s)
+        # At the block's end the new set is in force: the next ramp starts from it.
+        self._in_force = command.ripple if isinstance(command.ripple, HarmonicRipple) else None
+        self._ramp_steps = n * self.steps
         if isinstance(command.ripple, HeldRipple):
             taken = np.flatnonzero(at < n * self.steps)
             if len(taken):
@@ -251,14 +259,28 @@ class Plant:
         """(T_s, ripple, M_d) the command gives from now on (the first physics step)."""
         u = 0.0
         ripple = command.ripple
-        if isinstance(ripple, HarmonicRipple):
+        if isinstance(ripple, HarmonicRipple):  # the first step of a ramp as long as the last
             u = kn.harmonic_ripple(self.state, self.daq, self.p, ripple.orders, ripple.weights,
+                                   self._ramp_start(ripple), 1.0 / self._ramp_steps,
                                    ripple.joint, ripple.teeth, ripple.gain, ripple.limit)
         elif isinstance(ripple, HeldRipple):
             started = np.flatnonzero(self._held_steps(ripple) <= 0)
             u = float(ripple.torque[started[-1]]) if len(started) else self._held
         u *= min(max(command.fade0, 0.0), 1.0)
         return command.steady, u, self.drive_torque_now(command.steady + u)
+
+    def _ramp_start(self, ripple: HarmonicRipple | HeldRipple | None) -> np.ndarray:
+        """The coefficients a new harmonic set ramps from: the set in force, where it has
+        the same orders and phase reference; else none (zeros: the ripple rises from 0)."""
+        if not isinstance(ripple, HarmonicRipple):
+            return _NONE
+        was = self._in_force
+        if (was is None or was.joint != ripple.joint or was.teeth != ripple.teeth
+                or not np.array_equal(was.orders, ripple.orders)):
+            return np.zeros(len(ripple.weights))
+        # Both sets are scaled by the new gain in the kernel: fold the old gain in.
+        scale = was.gain / ripple.gain if ripple.gain > 0 else 0.0
+        return np.ascontiguousarray(was.weights * scale, dtype=np.float64)
 
     def _ripple(self, ripple: HarmonicRipple | HeldRipple | None) -> tuple:
         """run_block's ripple arguments for a command."""

@@ -158,8 +158,15 @@ def order_amplitudes(theta_gear: np.ndarray, x: np.ndarray, teeth_gear: int,
                      orders: tuple[int, ...] = ORDERS) -> np.ndarray:
     """Amplitudes at the mesh orders by demodulation with the encoder's mesh phase.
 
-    (2 / N) sum x_k exp(-j h phi_k) over the samples of a whole number of mesh periods
-    (by the encoder angle): the uniform-time demodulation the FxLMS itself performs.
+    2 sum v_k x_k exp(-j h phi_k) / sum v_k over the samples of a whole number of mesh
+    periods (by the encoder angle), v a Hann window: the uniform-time demodulation the
+    FxLMS itself performs, weighted so that what lies between the orders does not leak
+    in. Unweighted, the rectangular window's sidelobes (-13 dB, falling 6 dB per octave)
+    let content 0.5 orders away in at about -44 dB over 100 periods: with blocks
+    transport the lines at multiples of 100 Hz that the block rate makes with the mesh
+    (there in the baseline too) then set a floor of 44-68 dB of attenuation where the
+    Hann-weighted figure is 64-132 dB (the study's three controllers, measured). Hann's
+    sidelobes are 51 dB down five bins away and fall by 18 dB per octave.
     Weighting by the angle increments instead (resampling to uniform angle) is not the
     same at deep attenuation: the encoder sits on the vibrating gear, and its torsional
     vibration at the orders would mix the strong higher orders into orders 1-3 (seen:
@@ -174,7 +181,10 @@ def order_amplitudes(theta_gear: np.ndarray, x: np.ndarray, teeth_gear: int,
     end = theta_gear[0] + periods * 2 * math.pi / teeth_gear
     stop = int(np.argmin(np.abs(theta_gear - end)))
     xs = x[:stop] - np.mean(x[:stop])
-    return np.abs(_phasors(theta_gear[:stop], xs, teeth_gear, orders))
+    weight = np.hanning(stop + 2)[1:-1]  # no zero at the ends: every sample counts
+    phase = teeth_gear * theta_gear[:stop]
+    return np.abs(np.array([2.0 * np.sum(weight * xs * np.exp(-1j * h * phase))
+                            for h in orders]) / np.sum(weight))
 
 
 def block_phasors(theta_gear: np.ndarray, teeth_gear: int, signals: Sequence[np.ndarray],

@@ -322,7 +322,8 @@ def transport_table(c: TransportComparison, window: tuple[float, float]) -> list
         "switching on until every order stays below -20 dB (over blocks of 2 mesh "
         f"periods). Blocks: {BLOCKS.block_size} samples per block, the PID once per block, "
         "the ripple synthesised by the motor at every physics step from the coefficients "
-        "the FxLMS sends after each block, with the harmonic-command path's own table "
+        "the FxLMS sends after each block (its weights' mean over the last mesh period, "
+        "ramped in across the next block), with the harmonic-command path's own table "
         "(`secondary_paths/secondary_path_harmonic_*.csv`).",
         "",
         "| controller | error signal | samples | blocks |",

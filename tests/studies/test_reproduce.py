@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gear_whine_ros.cli.main import main as cli_main
@@ -71,6 +72,11 @@ def test_report_compares_the_transports(study) -> None:
             # the report's measure) and converge near the design's 2 / kappa ln 10 = 0.23 s.
             assert min(c.attenuation[run, transport]) > 40, (run, transport)
             assert 0.15 < c.convergence[run, transport] < 0.35, (run, transport)
+        # Blocks keep the depth of samples (docs/graph.md): within 3 dB at each order,
+        # or beyond 120 dB, a residual below 1e-6 of the baseline (A at order 2: 5 dB
+        # short at 139 dB).
+        samples, blocks = c.attenuation[run, "samples"], c.attenuation[run, "blocks"]
+        assert np.all((blocks >= samples - 3.0) | (blocks > 120.0)), (run, samples, blocks)
         assert f"| {run} | `" in text
 
 
