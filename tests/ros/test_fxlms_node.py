@@ -109,7 +109,9 @@ def test_answers_each_block_like_the_core(context, transport: str, size: int) ->
                                    np.array([t[2] for t in part]), b * size + 1, 0)
             command = harmonic_from_rows(COEFFICIENTS.decode(data))
             assert round(command.time * 1e9) == part[-1][0]  # from the block's end on
-            np.testing.assert_allclose(command.weights, reference.weights, rtol=1e-12)
+            # The mesh-period mean of the weights (FxlmsController.mesh_period_mean).
+            np.testing.assert_allclose(command.weights, reference.mesh_period_mean(),
+                                       rtol=1e-12)
             assert command.gain == 1.0 and command.teeth == 70 and command.joint == 1
         assert not got["report"]  # the weights travel in the coefficients
     else:
