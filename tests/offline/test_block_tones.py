@@ -21,7 +21,7 @@ from gear_whine_ros.studies import analysis
 
 pytestmark = pytest.mark.slow  # 10 s of the realistic rig
 
-DURATION = 10.0  # [s]: 34 averages of a 5 Hz Welch estimate over 1.5-10 s
+DURATION = 10.0  # [s]: 84 segments of a 5 Hz Welch estimate (half overlapping) over 1.5-10 s
 BLOCK_RATE = 500.0  # [Hz]: blocks of 20 at 10 kHz
 # The orders 1-3 of mesh 200 Hz +- the block rate, and the block rate itself.
 LINES = (100.0, 300.0, 500.0, 700.0, 900.0, 1100.0)
