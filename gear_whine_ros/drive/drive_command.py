@@ -20,7 +20,7 @@ import dataclasses
 
 import numpy as np
 
-from gear_whine_ros.physics.motor import HarmonicRipple, harmonic_value
+from gear_whine_ros.physics.motor import HarmonicRipple, carried_weights, harmonic_value
 
 MAX_RAMP = 0.05  # [s] a set after a longer silence ramps over this (the stale bound)
 
@@ -48,12 +48,9 @@ class DriveCommand:
         sample they answer, taken as holding at `now` [s] of the frames' clock; the
         frames ramp to them from the coefficients in force at `now`."""
         was = self.ripple
-        same = (was is not None and was.joint == ripple.joint and was.teeth == ripple.teeth
-                and np.array_equal(was.orders, ripple.orders))
-        if same:
-            # Both scaled by the new gain in `at`: the old gain folded in.
-            scale = was.gain / ripple.gain if ripple.gain > 0 else 0.0
-            self.start = self._weights(now) * scale
+        carried = None if was is None else carried_weights(was, self._weights(now), ripple)
+        if carried is not None:
+            self.start = carried
             self.ramp = min(max(now - self.since, 0.0), MAX_RAMP)
         else:  # a first set, or another layout: the ripple rises from zero
             self.start = np.zeros(len(ripple.weights))

@@ -72,6 +72,18 @@ class MotorCommand:
             raise ValueError("MotorCommand: steady torque and fade must be finite")
 
 
+def carried_weights(was: HarmonicRipple, weights: np.ndarray,
+                    new: HarmonicRipple) -> np.ndarray | None:
+    """The coefficients `weights` of the set `was` in force, as a ramp to `new` starts
+    from them: scaled by was.gain / new.gain, since the synthesis scales both sets by the
+    new gain; None where the orders or the phase reference differ (the ramp then starts
+    from zero). The plant's motor and a CAN drive's frames ramp alike."""
+    if (was.joint != new.joint or was.teeth != new.teeth
+            or not np.array_equal(was.orders, new.orders)):
+        return None
+    return weights * (was.gain / new.gain if new.gain > 0 else 0.0)
+
+
 def harmonic_value(ripple: HarmonicRipple, angle: float) -> float:
     """The ripple at an angle of its phase joint [rad]: the formula the kernel
     synthesises at every physics step (kernel._harmonic), for callers outside it."""

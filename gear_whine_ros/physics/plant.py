@@ -35,7 +35,7 @@ from gear_whine_ros.physics.mesh_stiffness import (
     mesh_damping_ratio_to_coefficient,
     mesh_stiffness,
 )
-from gear_whine_ros.physics.motor import HarmonicRipple, HeldRipple, MotorCommand
+from gear_whine_ros.physics.motor import HarmonicRipple, HeldRipple, MotorCommand, carried_weights
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.sensors import SensorModel, SensorParameters
 
@@ -275,12 +275,10 @@ class Plant:
         if not isinstance(ripple, HarmonicRipple):
             return _NONE
         was = self._in_force
-        if (was is None or was.joint != ripple.joint or was.teeth != ripple.teeth
-                or not np.array_equal(was.orders, ripple.orders)):
+        carried = None if was is None else carried_weights(was, was.weights, ripple)
+        if carried is None:
             return np.zeros(len(ripple.weights))
-        # Both sets are scaled by the new gain in the kernel: fold the old gain in.
-        scale = was.gain / ripple.gain if ripple.gain > 0 else 0.0
-        return np.ascontiguousarray(was.weights * scale, dtype=np.float64)
+        return np.ascontiguousarray(carried, dtype=np.float64)
 
     def _ripple(self, ripple: HarmonicRipple | HeldRipple | None) -> tuple:
         """run_block's ripple arguments for a command."""
