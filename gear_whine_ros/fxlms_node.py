@@ -50,6 +50,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from gear_whine_ros.contract.error_signals import SIGNALS
+from gear_whine_ros.contract.run_config import FXLMS_CONFIG, fxlms_settings
 from gear_whine_ros.contract.topics import (
     ENCODER,
     FXLMS_COEFFICIENTS,
@@ -59,6 +60,7 @@ from gear_whine_ros.contract.topics import (
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
 from gear_whine_ros.control.observer import Observer
 from gear_whine_ros.control.secondary_path import command_path_mismatch, load_secondary_path
+from gear_whine_ros.control.weight_map import load_weight_map
 from gear_whine_ros.core.errors import GearWhineError
 from gear_whine_ros.core.resources import secondary_path_file
 from gear_whine_ros.drive.drive_options import DriveOptions
@@ -86,6 +88,7 @@ from gear_whine_ros.rig.transport import (
 )
 from gear_whine_ros.ros import messages
 from gear_whine_ros.ros.block_wire import BlockWire
+from gear_whine_ros.ros.config_publisher import publish_config
 from gear_whine_ros.ros.diagnostics import DiagnosticsPublisher
 from gear_whine_ros.ros.messages import message_class
 from gear_whine_ros.ros.parameters import declare
@@ -128,10 +131,12 @@ class FxlmsNode(LifecycleNode):
         if table and (message := command_path_mismatch(table, self.transport.blocks)):
             self.get_logger().warning(message)
         start, speeds = rig.at_start.mesh_frequency, rig.profiles.speed.range
+        weight_map = load_weight_map(options.weight_map) if options.weight_map else None
         self.controller = FxlmsController(config, path, rig.sensor_period, rig.teeth_gear,
-                                          start, speeds)
+                                          start, speeds, weight_map)
         # Compile (or load) the update before the node appears on the graph (see pid_node).
-        warm = FxlmsController(config, path, rig.sensor_period, rig.teeth_gear, start, speeds)
+        warm = FxlmsController(config, path, rig.sensor_period, rig.teeth_gear, start, speeds,
+                               weight_map)
         (Observer(warm) if observer else warm).update(0.0, 0.0, 0.0)
         warm.update_block(np.zeros(1), np.zeros(1), np.zeros(1), 1, 1)
         warm.harmonic_ripple(0.0)
@@ -141,6 +146,10 @@ class FxlmsNode(LifecycleNode):
         drive = declare(self, DriveOptions, prefix="drive.")
         self.weights_pub = self.create_publisher(Float64MultiArray, FXLMS_WEIGHTS.relative,
                                                  qos(FXLMS_WEIGHTS))
+        self.config_pub = publish_config(self, FXLMS_CONFIG, fxlms_settings(
+            config, path.file, self.transport.control_block, self.control_start,
+            rig.teeth_gear, rig.teeth_pinion,
+            None if weight_map is None else weight_map.to_json()))
         # The recorder's weights: in the coefficients answering each block (the topic
         # sink with blocks), else in a report of them, created before the sink so that
         # the graph sees it as soon as it sees the node's command topic.

@@ -48,6 +48,7 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
+from gear_whine_ros.contract.run_config import RIG_CONFIG, rig_settings
 from gear_whine_ros.contract.topics import (
     RIG_TIMING,
     SENSOR_BLOCK,
@@ -71,6 +72,7 @@ from gear_whine_ros.rig.plant_options import PlantOptions
 from gear_whine_ros.rig.realtime import LatestCommands, TimingStats, format_timing, verdict
 from gear_whine_ros.rig.transport import RecordJoiner, Transport, tick_stamp
 from gear_whine_ros.ros import messages
+from gear_whine_ros.ros.config_publisher import publish_config
 from gear_whine_ros.ros.diagnostics import DiagnosticsPublisher
 from gear_whine_ros.ros.parameters import declare
 from gear_whine_ros.ros.plant_inputs import RIPPLE, STEADY, PlantInputs
@@ -112,6 +114,7 @@ class PlantNode(Node):
                                     self.record_link.publisher)
         self.timing_pub = self.create_publisher(Float64MultiArray, RIG_TIMING.relative,
                                                 qos(RIG_TIMING))
+        self.config_pub = publish_config(self, RIG_CONFIG, rig_settings(self.rig))
         # What the PID's preset answers before its first block (control.pid.preset).
         self.initial_steady = (self.plant.static_drive_torque
                                if self.rig.start == "feedforward" else 0.0)

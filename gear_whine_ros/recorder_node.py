@@ -8,8 +8,9 @@ writes for the same samples. /fxlms/weights: the weights the FxLMS sent in its
 coefficients (/drive/ripple_coefficients with blocks and the topic sink, else its
 report /fxlms/coefficients), stamped with their time, after each control block that
 holds a tenth tick (transport.weights_due, as the offline runner records them).
-/rig/timing and /diagnostics get the latest tick. Messages are taken serialized, without a callback
-each (ros.taps).
+/rig/timing and /diagnostics get the latest tick; the nodes' latched settings (/rig/config,
+/fxlms/config) the tick written when they came, and the metadata's custom_data. Messages
+are taken serialized, without a callback each (ros.taps).
 
 /diagnostics is global (every rig of the domain publishes there): the recorder keeps
 the statuses of its own rig, those whose names start with a node of its own namespace
@@ -41,10 +42,12 @@ from collections import deque
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from std_msgs.msg import Int64
+from std_msgs.msg import Int64, String
 
 from gear_whine_ros.bag.rig_bag import RigBagWriter
 from gear_whine_ros.bag.tick_assembly import TickAssembler, record_stamps, ticks_batch
+from gear_whine_ros.contract import run_config
+from gear_whine_ros.contract.run_config import FXLMS_CONFIG, RIG_CONFIG
 from gear_whine_ros.contract.topics import (
     DIAGNOSTICS,
     FXLMS_COEFFICIENTS,
@@ -77,6 +80,7 @@ from gear_whine_ros.ros.runtime import qos, run_node
 from gear_whine_ros.ros.taps import Taps
 
 COEFFICIENTS = (RIPPLE_COEFFICIENTS.name, FXLMS_COEFFICIENTS.name)
+CONFIGS = (RIG_CONFIG.name, FXLMS_CONFIG.name)
 AS_THEY_COME = {spec.name: spec for spec in (RIG_TIMING, DIAGNOSTICS)}  # recorded unchanged
 PROGRESS_EVERY = 0.01  # [s] wall clock between progress messages, at most
 POLL = 0.001  # [s] wait when nothing has arrived
@@ -110,6 +114,8 @@ class RecorderNode(Node):
         self.arrivals: deque[tuple[int, float]] = deque()  # (latest tick, when it came)
         self.written_arrival = -1  # [ns] the latest tick that came HOLD_WALL ago
         self.malformed: dict[str, int] = {}
+        self.configs: dict[str, str] = {}  # topic: the settings recorded
+        self.pending_configs: list[str] = []  # written with the next ticks
         self.progress_pub = None  # created once the weights' publisher is matched
         self.progress = -1
         self.progress_sent_at = 0.0
@@ -120,8 +126,11 @@ class RecorderNode(Node):
             return {spec: qos(spec) for spec in specs}
 
         self.taps = Taps(self, "recorder_node_taps", tapped((RECORD_BLOCK, RIG_TIMING)))
+        # The settings too: a late-joining reader of a writer on its own participant (a
+        # composed rig) was not sent the latched message (Fast DDS, measured).
         self.weight_taps = Taps(self, "recorder_node_weights",
-                                tapped((RIPPLE_COEFFICIENTS, FXLMS_COEFFICIENTS)),
+                                tapped((RIPPLE_COEFFICIENTS, FXLMS_COEFFICIENTS, RIG_CONFIG,
+                                        FXLMS_CONFIG)),
                                 own_participant=True)
         # Every node's health (its rig's kept), a killed FxLMS's too, on a third
         # participant and best effort: a best-effort reader never waits for a lost
@@ -151,7 +160,8 @@ class RecorderNode(Node):
             if data is not None:
                 self.timing.append((topic, self.latest_stamp, data))
             return
-        elif topic in COEFFICIENTS and self.on_coefficients(data):
+        elif (topic in COEFFICIENTS and self.on_coefficients(data)) or (
+                topic in CONFIGS and self.on_config(topic, data)):
             return
         self.malformed[topic] = self.malformed.get(topic, 0) + 1
         if self.malformed[topic] == 1:
@@ -166,6 +176,22 @@ class RecorderNode(Node):
             deserialize_message(data, messages.message_class(AS_THEY_COME[topic].msgtype))
         except Exception:  # rclpy says only that it failed, in several exception types
             return False
+        return True
+
+    def on_config(self, topic: str, data: bytes) -> bool:
+        """A node's settings (latched: once per node, again from a node restarted): the
+        first readable one of each topic is recorded, a later one that differs is said."""
+        try:
+            text = deserialize_message(data, String).data
+            run_config.decode(topic, text, topic)
+        except Exception:  # not a String, or not the settings' JSON
+            return False
+        if topic not in self.configs:
+            self.configs[topic] = text
+            self.pending_configs.append(topic)
+        elif text != self.configs[topic]:
+            self.get_logger().warning(f"{topic}: settings changed during the run; the bag "
+                                      "keeps the first")
         return True
 
     def on_coefficients(self, data: bytes) -> bool:
@@ -203,9 +229,17 @@ class RecorderNode(Node):
         ticks = self.assembler.take(flush, self.written_arrival)
         if len(ticks):
             self.writer.write(ticks_batch(ticks, with_weights=len(ticks.weights_stamps) > 0))
+        if len(ticks):  # at the first tick written with them: no time added to the bag
+            self.write_configs(int(ticks.stamps[0]))
         while self.timing and (flush or self.timing[0][1] <= self.assembler.written):
             topic, stamp, data = self.timing.popleft()
             self.writer.write_raw(topic, max(stamp, 0), data)
+
+    def write_configs(self, at: int) -> None:
+        """The settings that came since the last write, at tick `at` [ns]."""
+        for topic in self.pending_configs:
+            self.writer.write_config(topic, self.configs[topic], at)
+        self.pending_configs.clear()
 
     def ready(self) -> bool:
         """Enough ticks beyond the holds for a write."""
@@ -297,6 +331,7 @@ class RecorderNode(Node):
             else:
                 spin(POLL)
         self.write(flush=True)
+        self.write_configs(max(self.assembler.written, 0))  # a run that recorded no tick
         self.writer.close()
         a = self.assembler
         counts = {t: n for t, n in self.writer.counts.items() if n}

@@ -275,6 +275,10 @@ class BagStorage:
         return self._writer.add_connection(spec.name, spec.msgtype, typestore=TYPESTORE,
                                            offered_qos_profiles=[rosbags_qos(spec.qos)]).id
 
+    def set_custom_data(self, key: str, value: str) -> None:
+        """A custom_data entry of the metadata (written when the bag is closed)."""
+        self._writer.set_custom_data(key, value)
+
     def write_block(self, data: bytes, index: Sequence[tuple[int, np.ndarray, np.ndarray]]
                     ) -> None:
         """Message records; `index`: (channel id, log times, offsets in data) per channel."""

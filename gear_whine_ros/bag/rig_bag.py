@@ -12,7 +12,7 @@ from typing import cast
 
 import numpy as np
 
-from gear_whine_ros.bag.cdr_template import CdrTemplate, fill_fields, topic_template
+from gear_whine_ros.bag.cdr_template import TYPESTORE, CdrTemplate, fill_fields, topic_template
 from gear_whine_ros.bag.mcap_reader import MESSAGE_HEADER
 from gear_whine_ros.bag.mcap_storage import (
     CHUNK_BYTES,
@@ -21,6 +21,7 @@ from gear_whine_ros.bag.mcap_storage import (
     record_template,
 )
 from gear_whine_ros.bag.tick_batch import TickBatch, tick_values
+from gear_whine_ros.contract import run_config
 from gear_whine_ros.contract.topics import (
     FXLMS_WEIGHTS,
     MESH_FIELDS,
@@ -120,6 +121,19 @@ class RigBagWriter:
                                       self._sequence[topic] % 2**32, log_time_ns, log_time_ns)
         self._storage.write_block(header + data, [(cid, np.array([log_time_ns], np.uint64),
                                                   np.array([0], np.uint64))])
+
+    def write_config(self, topic: str, text: str, log_time_ns: int = 0) -> None:
+        """The settings of /rig/config or /fxlms/config (contract.run_config), checked: as
+        their latched message and in the metadata's custom_data; once per topic."""
+        run_config.decode(topic, text, f"settings for bag {self.path}")
+        if topic in self._extra:
+            raise ValueError(f"{topic} is written once per bag")
+        spec = next(s for s in run_config.CONFIG_TOPICS if s.name == topic)
+        self._extra[topic] = self._storage.add_topic(spec)
+        self._sequence[topic] = 0
+        message = TYPESTORE.types[spec.msgtype](data=text)
+        self.write_raw(topic, log_time_ns, bytes(TYPESTORE.serialize_cdr(message, spec.msgtype)))
+        self._storage.set_custom_data(run_config.CUSTOM_DATA[topic], text)
 
     @property
     def counts(self) -> dict[str, int]:

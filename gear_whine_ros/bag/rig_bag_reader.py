@@ -90,6 +90,9 @@ def _decode_slow(msgtype: str, raws: list[bytes], paths: Sequence[str]) -> dict[
 
 def _decode_topic(msgtype: str, times: list[int], raws: list[bytes]) -> dict[str, Any]:
     out: dict[str, Any] = {"msgtype": msgtype, "time_ns": np.array(times, dtype=np.int64)}
+    if msgtype == "std_msgs/msg/String":  # the settings topics (contract.run_config)
+        out["texts"] = [deserialize(r, msgtype).data for r in raws]  # type: ignore[attr-defined]
+        return out
     paths = VALUE_PATHS.get(msgtype)
     if paths is None or not raws:
         return out  # a type this module does not know: times only
@@ -116,10 +119,10 @@ def read_rig_bag(path: str | Path) -> dict[str, dict[str, Any]]:
         Topic name -> dict with ``msgtype``, ``time_ns`` (log time [ns], (M,) int64),
         ``stamp_ns`` (header.stamp [ns]) for stamped types, and one array per field
         path of `VALUE_PATHS` (e.g. ``"linear_acceleration.x"`` (M,), ``"position"``
-        (M, 4)). JointState adds ``name``; Float64MultiArray adds ``fields`` (from
-        the layout label) and, when the label names every column, ``columns`` (field
-        name -> (M,) array). Topics of other types, or without messages, have
-        ``msgtype`` and ``time_ns`` only.
+        (M, 4)). std_msgs/String has ``texts`` (the strings); JointState adds ``name``;
+        Float64MultiArray adds ``fields`` (from the layout label) and, when the label
+        names every column, ``columns`` (field name -> (M,) array). Topics of other
+        types, or without messages, have ``msgtype`` and ``time_ns`` only.
 
     Raises
     ------

@@ -69,6 +69,13 @@ def _profiles(args: argparse.Namespace) -> dict[str, str]:
             for k, v in values.items() if v is not None}
 
 
+def _weight_map_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--weight-map", metavar="FILE",
+                   help="weights learned per speed (gear-whine map learn), added to the "
+                        "adapted ones as the speed moves; checked against the error "
+                        "signal, the orders and the speed range")
+
+
 def _fxlms_arguments(p: argparse.ArgumentParser) -> None:
     """The FxLMS options of simulate and whatif (read back by _fxlms_options)."""
     p.add_argument("--error-signal", choices=ERROR_SIGNAL_CHOICES,
@@ -111,6 +118,7 @@ def _parser() -> argparse.ArgumentParser:
                      help="FxLMS torque-ripple controller: A gear angular vibration, B "
                           "drive-shaft LOA acceleration, C pinion angular acceleration")
     _fxlms_arguments(sim)
+    _weight_map_argument(sim)
     sim.add_argument("--control-start", type=float, default=0.5, metavar="S",
                      help="baseline warm-up before the controller switches on [s]")
     _transport_arguments(sim)
@@ -124,13 +132,14 @@ def _parser() -> argparse.ArgumentParser:
     ana.add_argument("--start", type=float, metavar="S", help="window start [s]")
     ana.add_argument("--end", type=float, metavar="S", help="window end [s]")
     ana.add_argument("--config", metavar="FILE",
-                     help="the run's parameter file (for teeth_gear; default the paper's)")
+                     help="the run's parameter file (its teeth_gear over the bag's "
+                          "/rig/config)")
     ana.add_argument("--baseline", metavar="BAG",
                      help="the uncontrolled twin (the same profiles): attenuation per order "
                           "against speed")
-    ana.add_argument("--step-size", type=positive_float, default=20.0, metavar="K",
-                     help="the FxLMS's step size [1/s] of the controlled run (default 20): "
-                          "the tracking bound's time constant 2 / K")
+    ana.add_argument("--step-size", type=positive_float, metavar="K",
+                     help="the FxLMS's step size [1/s] of the controlled run (default: the "
+                          "bag's /fxlms/config): the tracking bound's time constant 2 / K")
     ana.add_argument("--signal", choices=SIGNAL_CHOICES,
                      default="y_g_ddot",
                      help="the signal of the order-tracking table and figures")
@@ -197,6 +206,7 @@ def _parser() -> argparse.ArgumentParser:
                      help="sensor and control rate [Hz] (default: config/rig.yaml's)")
     rig.add_argument("--params", metavar="FILE",
                      help="a ROS 2 parameter file applied after the shipped ones")
+    _weight_map_argument(rig)
     rig.add_argument("--domain-id", type=int, metavar="N",
                      help="ROS_DOMAIN_ID of the graph, 0-232 (default: the environment's, "
                           "else 0)")
@@ -243,8 +253,10 @@ def _parser() -> argparse.ArgumentParser:
                                       "predicts its ripple's effect. Prints the predicted "
                                       "attenuation and convergence per order.")
     what.add_argument("bag", help="rosbag2 directory (MCAP)")
-    what.add_argument("--controller", choices=("A", "B", "C"), default="B",
-                      help="the controller whose error signal is used (default B)")
+    what.add_argument("--controller", choices=("A", "B", "C"),
+                      help="the controller whose error signal is used (default: the bag's "
+                           "FxLMS's, else B); the other FxLMS settings default to the bag's "
+                           "(/fxlms/config) too")
     _fxlms_arguments(what)
     what.add_argument("--control-start", type=float, metavar="S",
                       help="when the controller switches on [s] (default: the recorded "
@@ -253,8 +265,35 @@ def _parser() -> argparse.ArgumentParser:
     what.add_argument("--end", type=float, metavar="S", help="analysis window end [s]")
     what.add_argument("--out", metavar="DIR", help="write the figure DIR/whatif.png")
     what.add_argument("--config", metavar="FILE",
-                      help="the run's parameter file (for teeth_gear; default the paper's)")
+                      help="the run's parameter file (its teeth_gear over the bag's "
+                           "/rig/config)")
     _transport_arguments(what)
+    maps = sub.add_parser("map", help="weight maps over speed: learn one",
+                          description="Weight maps: the FxLMS's converged weights per "
+                                      "mesh frequency (control/weight_map.py).")
+    map_sub = maps.add_subparsers(dest="map_command", required=True, metavar="ACTION")
+    learn = map_sub.add_parser("learn", help="learn a map over a slow sweep of the offline rig",
+                               description="Hold the lowest speed while the FxLMS converges, "
+                                           "sweep to the highest, keep each converged "
+                                           "block's weights (studies/map_learning.py).")
+    learn.add_argument("--out", metavar="FILE", required=True, help="the map's CSV file")
+    learn.add_argument("--controller", choices=("A", "B", "C"), default="B")
+    _fxlms_arguments(learn)
+    learn.add_argument("--from", dest="low", type=positive_float, default=100.0, metavar="HZ",
+                       help="the sweep's lowest mesh frequency (default 100)")
+    learn.add_argument("--to", dest="high", type=positive_float, default=300.0, metavar="HZ",
+                       help="its highest (default 300)")
+    learn.add_argument("--rate", type=positive_float, default=2.0, metavar="HZ_PER_S",
+                       help="sweep rate [Hz of mesh per s] (default 2)")
+    learn.add_argument("--bin", type=positive_float, default=1.0, metavar="HZ",
+                       help="speed bin of the map [Hz of mesh] (default 1)")
+    learn.add_argument("--converged-db", type=float, default=10.0, metavar="DB",
+                       help="a block is kept when at every order the residual is this far "
+                            "below the controller's own contribution (default 10)")
+    learn.add_argument("--config", metavar="FILE",
+                       help="ROS 2 parameter YAML (sections plant_node, pid_node, /**)")
+    learn.add_argument("--quiet", action="store_true", help="no progress bar")
+    _transport_arguments(learn)
     cli_bags.add_parsers(sub)
     cli_drive.add_parsers(sub)
     return parser
@@ -301,7 +340,7 @@ def _dispatch(args: argparse.Namespace) -> int:
     commands = {"simulate": _simulate, "params": _params, "stiffness": _stiffness,
                 "identify": _identify, "analyze": _analyze, "reproduce": _reproduce,
                 "robustness": _robustness, "sweep": _sweep,
-                "rig": _rig, "whatif": _whatif}
+                "rig": _rig, "whatif": _whatif, "map": _map}
     commands.update(cli_bags.COMMANDS)
     commands.update(cli_drive.COMMANDS)
     return commands[args.command](args)  # argparse only lets known commands through
@@ -409,7 +448,7 @@ def _describe(transport) -> str:
 def _control(args: argparse.Namespace, params, transport):
     """The FxLMS setup the simulate options ask for (None without a controller)."""
     fxlms_options = (args.error_signal, args.secondary_path, args.step_size, args.harmonics,
-                     args.leakage, args.output_limit)
+                     args.leakage, args.output_limit, getattr(args, "weight_map", None))
     if args.controller == "none":
         if any(option is not None for option in fxlms_options):
             raise GearWhineError("FxLMS options need --controller A, B or C")
@@ -436,8 +475,13 @@ def _control(args: argparse.Namespace, params, transport):
     section = _sections(getattr(args, "config", None)).get("fxlms_node", {})
     model_error = {k: section[k] for k in ("path_gain_error", "path_phase_error")
                    if k in section}
+    weight_map = None
+    if getattr(args, "weight_map", None):
+        from gear_whine_ros.control.weight_map import load_weight_map
+
+        weight_map = load_weight_map(args.weight_map)
     return Control(FxlmsConfig(error_signal=signal, **model_error, **_fxlms_options(args)),
-                   path, start_time=args.control_start)
+                   path, start_time=args.control_start, weight_map=weight_map)
 
 
 def _fxlms_options(args: argparse.Namespace) -> dict:
@@ -476,17 +520,36 @@ def _whatif(args: argparse.Namespace) -> int:
     from gear_whine_ros.control.fxlms import FxlmsConfig
     from gear_whine_ros.control.secondary_path import load_secondary_path
     from gear_whine_ros.core.resources import secondary_path_file
+    from gear_whine_ros.rig.transport import Transport
+    from gear_whine_ros.studies.recorded_settings import pick
     from gear_whine_ros.studies.whatif import read_recording, what_if
     from gear_whine_ros.studies.whatif_report import figure, format_table
 
     params, _ = _load(args.config, {})
-    transport = _transport(args)
-    signal = args.error_signal or CONTROLLERS[args.controller]
-    config = FxlmsConfig(error_signal=signal, **_fxlms_options(args))  # refused before reading
-    table = args.secondary_path or str(secondary_path_file(signal, transport.blocks))
+    signal = args.error_signal or (CONTROLLERS[args.controller] if args.controller else None)
+    recording = read_recording(args.bag, signal, params.teeth_gear if args.config else None)
+    recorded = recording.fxlms or {}
+    # The recorded run's settings unless the command line gives others (then said).
+    options = {name: pick(name, given, recorded.get(name), unit) for name, given, unit in (
+        ("step_size", args.step_size, "1/s"), ("leakage", args.leakage, "1/s"),
+        ("output_limit", args.output_limit, "N m"),
+        ("harmonics", None if args.harmonics is None else list(args.harmonics), ""))}
+    options = {k: (tuple(v) if k == "harmonics" else v) for k, v in options.items()
+               if v is not None}
+    config = FxlmsConfig(error_signal=recording.error_signal, **options)
+    if args.transport is None and args.block_size is None and "block_size" in recorded:
+        size = recorded["block_size"]
+        transport = (Transport(transport="samples") if size == 1
+                     else Transport(block_size=size))
+    else:
+        transport = _transport(args)
+    table = args.secondary_path or str(secondary_path_file(recording.error_signal,
+                                                           transport.blocks))
+    if recorded.get("secondary_path") not in (None, "", Path(table).name):
+        warnings.warn(f"the run's FxLMS used the table {recorded['secondary_path']}, the "
+                      f"what-if uses {table} (--secondary-path)", stacklevel=1)
     path = load_secondary_path(table)
     _warn_command_path(table, transport.blocks)
-    recording = read_recording(args.bag, signal, params.teeth_gear)
     result = what_if(recording, config, path, args.control_start, args.start, args.end,
                      transport)
     # Measured from the bag, not set: a percent off is the same operating point.
@@ -517,7 +580,8 @@ def _rig(args: argparse.Namespace) -> int:
                   Path(args.params) if args.params else None, args.domain_id,
                   echo=not args.quiet, foxglove=args.foxglove, transport=args.transport,
                   block_size=args.block_size, compose=args.compose,
-                  namespace=args.namespace, profiles=_profiles(args))
+                  namespace=args.namespace, profiles=_profiles(args),
+                  weight_map=args.weight_map)
     failed = {name: code for name, code in run.exit_codes.items() if code not in (0, None)}
     if run.exit_codes.get("plant_node") != 0 or not run.bag.is_dir():
         print(f"rig: the plant stopped with exit code {run.exit_codes.get('plant_node')}; "
@@ -617,7 +681,7 @@ def _analyze(args: argparse.Namespace) -> int:
 
     from gear_whine_ros.studies import analysis, order_tracking
     params, _ = _load(args.config, {})
-    data = analysis.load(args.bag, params.teeth_gear)
+    data = analysis.load(args.bag, params.teeth_gear if args.config else None)
     result = analysis.analyse(data, args.start, args.end)
     print(f"bag {args.bag}")
     print(result.table())
@@ -641,17 +705,18 @@ def _track_orders(args: argparse.Namespace, params, data) -> None:
 
     lo, hi = order_tracking.speed_range(data)
     print(f"\norder tracking: mesh {lo:.1f}-{hi:.1f} Hz "
-          f"({lo * 60 / params.teeth_gear:.0f}-{hi * 60 / params.teeth_gear:.0f} rpm)")
+          f"({lo * 60 / data.teeth_gear:.0f}-{hi * 60 / data.teeth_gear:.0f} rpm)")
     tracks = {Path(args.bag).name: order_tracking.order_track(data)}
     runs = {Path(args.bag).name: data}
     attenuation = None
     if args.baseline:
-        base = analysis.load(args.baseline, params.teeth_gear)
+        base = analysis.load(args.baseline, params.teeth_gear if args.config else None)
         tracks[Path(args.baseline).name] = order_tracking.order_track(base)
         runs[Path(args.baseline).name] = base
+        step = _recorded_step_size(args, data)
         attenuation = order_tracking.attenuation_vs_speed(
             tracks[Path(args.bag).name], tracks[Path(args.baseline).name], args.signal,
-            time_constant=2.0 / args.step_size)  # the FxLMS's (control/fxlms.py)
+            time_constant=2.0 / step)  # the FxLMS's (control/fxlms.py)
         print(order_tracking.table(attenuation))
     if args.out:
         stiffness = mesh_stiffness(params, gear_geometry(params)).mean
@@ -659,6 +724,55 @@ def _track_orders(args: argparse.Namespace, params, data) -> None:
         for path in order_tracking.figures(tracks, runs, Path(args.out), args.signal, modes,
                                            attenuation):
             print(f"figure {path}")
+
+
+def _map(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from gear_whine_ros.contract.error_signals import CONTROLLERS
+    from gear_whine_ros.control.fxlms import FxlmsConfig
+    from gear_whine_ros.control.secondary_path import load_secondary_path
+    from gear_whine_ros.core.errors import InputFileError
+    from gear_whine_ros.core.resources import secondary_path_file
+    from gear_whine_ros.offline.simulate import Control
+    from gear_whine_ros.studies.map_learning import learn_map
+
+    out = Path(args.out)
+    if not (out.parent if str(out.parent) else Path(".")).is_dir():
+        raise InputFileError(f"--out {out}: parent directory does not exist")
+    params, gains = _load(args.config, {})
+    transport = _transport(args)
+    signal = args.error_signal or CONTROLLERS[args.controller]
+    table = args.secondary_path or str(secondary_path_file(signal, transport.blocks))
+    _warn_command_path(table, transport.blocks)
+    control = Control(FxlmsConfig(error_signal=signal, **_fxlms_options(args)),
+                      load_secondary_path(table))
+    learned = learn_map(params, control, args.low, args.high, args.rate, args.bin,
+                        args.converged_db, gains, transport, progress=not args.quiet,
+                        **_hardware(args.config))
+    m = learned.weight_map
+    learned.weight_map.write(out)
+    print(f"map {out}: {signal}, orders {' '.join(map(str, m.orders))}, mesh "
+          f"{m.frequency[0]:.1f}-{m.frequency[-1]:.1f} Hz, {learned.kept_bins} of "
+          f"{learned.bins} bins of {args.bin:g} Hz ({learned.converged_blocks} of "
+          f"{learned.blocks} blocks converged within {args.converged_db:g} dB), at "
+          f"{m.load_torque:g} N m; {learned.duration:.1f} s simulated in "
+          f"{learned.wall_time:.1f} s")
+    return 0
+
+
+def _recorded_step_size(args: argparse.Namespace, data) -> float:
+    """The controlled run's step size: the option's, else the bag's, else the default."""
+    from gear_whine_ros.control.fxlms import FxlmsConfig
+    from gear_whine_ros.studies.recorded_settings import pick
+
+    recorded = data.fxlms["step_size"] if data.fxlms else None
+    step = pick("step_size", args.step_size, recorded, "1/s")
+    if step is None:
+        step = FxlmsConfig().step_size
+        warnings.warn(f"bag {args.bag} records no /fxlms/config: the tracking bound assumes "
+                      f"the default step size {step:g} 1/s (--step-size)", stacklevel=1)
+    return float(step)
 
 
 def _identify(args: argparse.Namespace) -> int:

@@ -48,6 +48,7 @@ import numpy as np
 
 from gear_whine_ros.contract.error_signals import NAMES
 from gear_whine_ros.control.secondary_path import SecondaryPath
+from gear_whine_ros.control.weight_map import WeightMap
 from gear_whine_ros.core.errors import InputFileError, ParameterError
 from gear_whine_ros.core.jit import kernel_jit
 from gear_whine_ros.physics.motor import MAX_ORDER, HarmonicRipple
@@ -62,8 +63,8 @@ C_TEETH, C_KAPPA, C_LEAK, C_LIMIT, C_DT, C_DIVERGE, C_RAMP, C_HIGHPASS, C_ADAPT,
 N_COEF = 10
 # Status vector.
 S_ENABLED, S_FROZEN, S_RAMP, S_LAST, S_NAN, S_MEAN, S_MEAN_SET, S_DIVERGED, S_SPEED = range(9)
-S_SATURATION, S_BAD_RUN, S_HOLD_RAMP = 9, 10, 11
-N_STATUS = 12
+S_SATURATION, S_BAD_RUN, S_HOLD_RAMP, S_ACCEL = 9, 10, 11, 12
+N_STATUS = 13
 MAX_MEAN_SAMPLES = 100_000  # bounds the mesh-period mean's history at a near stand-still
 GEAR_JOINT = 1  # the reference's angle: the gear's encoder (JOINT_NAMES index)
 SATURATION_WINDOW = 0.05  # [s] running average of "at the limit"
@@ -160,10 +161,58 @@ def _interp(f: float, tf: np.ndarray, tre: np.ndarray, tim: np.ndarray) -> tuple
 
 
 @kernel_jit
+def _map_place(mf: np.ndarray, f: float) -> tuple[int, float]:
+    """Where f [Hz] falls in the map's rows: the row below and the fraction to the next
+    (held at the ends)."""
+    n = mf.shape[0]
+    if f <= mf[0]:
+        return 0, 0.0
+    if f >= mf[n - 1]:
+        return n - 2, 1.0
+    lo, hi = 0, n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if mf[mid] <= f:
+            lo = mid
+        else:
+            hi = mid
+    return lo, (f - mf[lo]) / (mf[hi] - mf[lo])
+
+
+@kernel_jit
+def map_frequency(c: np.ndarray, s: np.ndarray) -> float:
+    """The mesh frequency [Hz] the weight map is read at: the filtered speed plus its lag.
+
+    The low-pass that keeps the mesh orders' speed wobble out of the table's frequency
+    lags a run-up by its time constant, (1 - a) T / a for the filter's a: at 100 Hz/s of
+    mesh that is 3 Hz, where a map entry's phase can turn by a radian. The filtered speed's
+    own rate (low-passed once more) times that lag puts it back."""
+    a = c[C_SPEED_LP]
+    lag = c[C_DT] * (1.0 - a) / a
+    return abs(c[C_TEETH] * (s[S_SPEED] + lag * s[S_ACCEL]) / (2.0 * math.pi))
+
+
+@kernel_jit
+def applied_weights(c: np.ndarray, mf: np.ndarray, mw: np.ndarray, w: np.ndarray,
+                    s: np.ndarray, out: np.ndarray) -> None:
+    """out = the weights the ripple is made of: the adapted w plus the weight map's at
+    the filtered speed (w alone without a map: mf with fewer than 2 rows)."""
+    for i in range(w.shape[0]):
+        out[i] = w[i]
+    if mf.shape[0] < 2:
+        return
+    lo, u = _map_place(mf, map_frequency(c, s))
+    for i in range(w.shape[0]):
+        out[i] += mw[lo, i] + u * (mw[lo + 1, i] - mw[lo, i])
+
+
+@kernel_jit
 def fxlms_update(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.ndarray,
-                 tim: np.ndarray, w: np.ndarray, s: np.ndarray, theta_g: float,
-                 speed_g: float, error: float) -> float:
-    """One sample: adapt the weights w (2 per harmonic) with the error, return the ripple."""
+                 tim: np.ndarray, mf: np.ndarray, mw: np.ndarray, w: np.ndarray,
+                 s: np.ndarray, theta_g: float, speed_g: float, error: float) -> float:
+    """One sample: adapt the weights w (2 per harmonic) with the error, return the ripple;
+    mf, mw: the weight map's mesh frequencies [Hz] and weights (feed-forward added to w;
+    fewer than 2 rows: none)."""
     dt = c[C_DT]
     if not (math.isfinite(theta_g) and math.isfinite(speed_g) and math.isfinite(error)):
         s[S_NAN] += 1.0
@@ -189,11 +238,15 @@ def fxlms_update(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.n
     # would bias the averaged gradient (measured: a floor at ~20 dB on order 1).
     if s[S_SPEED] == 0.0:
         s[S_SPEED] = speed_g
-    s[S_SPEED] += c[C_SPEED_LP] * (speed_g - s[S_SPEED])
+    step = c[C_SPEED_LP] * (speed_g - s[S_SPEED])
+    s[S_SPEED] += step
+    s[S_ACCEL] += c[C_SPEED_LP] * (step / dt - s[S_ACCEL])  # its rate, low-passed again
     f_mesh = c[C_TEETH] * s[S_SPEED] / (2.0 * math.pi)
     frozen = s[S_FROZEN] > 0.5
     adapt = c[C_ADAPT] > 0.5 and not frozen
     decay = 1.0 - c[C_LEAK] * dt
+    mapped = mf.shape[0] >= 2
+    lo, u = _map_place(mf, map_frequency(c, s)) if mapped else (0, 0.0)
     y = 0.0
     for i in range(harmonics.shape[0]):
         h = harmonics[i]
@@ -204,7 +257,11 @@ def fxlms_update(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.n
             k = c[C_KAPPA] / max(sr * sr + si * si, 1e-300) * dt
             w[2 * i] = decay * w[2 * i] - k * e * (sr * cs - si * sn)
             w[2 * i + 1] = decay * w[2 * i + 1] - k * e * (sr * sn + si * cs)
-        y += w[2 * i] * cs + w[2 * i + 1] * sn
+        wc, ws = w[2 * i], w[2 * i + 1]
+        if mapped:  # the map's weights at this speed, the adapted ones trimming them
+            wc += mw[lo, 2 * i] + u * (mw[lo + 1, 2 * i] - mw[lo, 2 * i])
+            ws += mw[lo, 2 * i + 1] + u * (mw[lo + 1, 2 * i + 1] - mw[lo, 2 * i + 1])
+        y += wc * cs + ws * sn
     limit = c[C_LIMIT]
     at_limit = 1.0 if abs(y) >= limit else 0.0
     s[S_SATURATION] += dt / SATURATION_WINDOW * (at_limit - s[S_SATURATION])
@@ -233,18 +290,18 @@ def weight_fields(harmonics: tuple[int, ...] | np.ndarray) -> tuple[str, ...]:
 
 @kernel_jit
 def fxlms_block(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.ndarray,
-                tim: np.ndarray, w: np.ndarray, s: np.ndarray, theta_g: np.ndarray,
-                speed_g: np.ndarray, error: np.ndarray, first_tick: int,
-                enable_at: int, trace: np.ndarray) -> None:
+                tim: np.ndarray, mf: np.ndarray, mw: np.ndarray, w: np.ndarray,
+                s: np.ndarray, theta_g: np.ndarray, speed_g: np.ndarray, error: np.ndarray,
+                first_tick: int, enable_at: int, trace: np.ndarray) -> None:
     """fxlms_update for every sample of a block; first_tick: the index of its first sample
     (from 1, as its stamp k T), the controller switching on at tick enable_at; trace[k]:
-    the weights after sample k."""
+    the weights applied after sample k (the map's included)."""
     for k in range(theta_g.shape[0]):
         if first_tick + k >= enable_at:
             s[S_ENABLED] = 1.0
-        fxlms_update(c, harmonics, tf, tre, tim, w, s, theta_g[k], speed_g[k], error[k])
-        for i in range(w.shape[0]):
-            trace[k, i] = w[i]
+        fxlms_update(c, harmonics, tf, tre, tim, mf, mw, w, s, theta_g[k], speed_g[k],
+                     error[k])
+        applied_weights(c, mf, mw, w, s, trace[k])
 
 
 @kernel_jit
@@ -264,10 +321,13 @@ class FxlmsController:
 
     def __init__(self, config: FxlmsConfig, path: SecondaryPath, period: float,
                  teeth_gear: int, mesh_frequency: float,
-                 mesh_range: tuple[float, float] | None = None) -> None:
+                 mesh_range: tuple[float, float] | None = None,
+                 weight_map: WeightMap | None = None) -> None:
         """mesh_range: the lowest and highest mesh frequency [Hz] a speed profile reaches
         (default: mesh_frequency only); the table must cover the orders over all of it
-        and the step size must suit its lowest speed."""
+        and the step size must suit its lowest speed. weight_map: the weights learned
+        per speed (control.weight_map), added to the adapted ones; it must be of this
+        error signal and these orders and cover the speed range."""
         if not (math.isfinite(period) and period > 0):
             raise ParameterError(f"fxlms period {period!r} must be > 0 s")
         lo, hi = mesh_range or (mesh_frequency, mesh_frequency)
@@ -308,6 +368,13 @@ class FxlmsController:
         self.table_re = np.ascontiguousarray(model.real, dtype=float)
         self.table_im = np.ascontiguousarray(model.imag, dtype=float)
         self.weights = np.zeros(2 * len(config.harmonics))
+        self.weight_map = weight_map
+        if weight_map is not None:
+            weight_map.require(config.error_signal, config.harmonics, (lo, hi))
+            self.map_f = np.ascontiguousarray(weight_map.frequency, dtype=float)
+            self.map_w = np.ascontiguousarray(weight_map.weights, dtype=float)
+        else:
+            self.map_f, self.map_w = np.zeros(0), np.zeros((0, len(self.weights)))
         self.status = np.zeros(N_STATUS)
         self.status[S_HOLD_RAMP] = 1.0
         self.period = period
@@ -354,6 +421,13 @@ class FxlmsController:
     def output(self) -> float:
         return float(self.status[S_LAST])
 
+    def applied_weights(self) -> np.ndarray:
+        """The weights the ripple is made of now: the adapted ones plus the map's."""
+        out = np.empty(len(self.weights))
+        applied_weights(self.coefficients, self.map_f, self.map_w, self.weights, self.status,
+                        out)
+        return out
+
     def weight_fields(self) -> tuple[str, ...]:
         """Labels of the weights, e.g. for /fxlms/weights: w_cos_1, w_sin_1, ..."""
         return weight_fields(self.config.harmonics)
@@ -361,15 +435,15 @@ class FxlmsController:
     def update(self, theta_g: float, speed_g: float, error: float) -> float:
         """New torque ripple y [N m] from the encoder angle and speed and the error sample."""
         return fxlms_update(self.coefficients, self.harmonics, self.table_f, self.table_re,
-                            self.table_im, self.weights, self.status, float(theta_g),
-                            float(speed_g), float(error))
+                            self.table_im, self.map_f, self.map_w, self.weights, self.status,
+                            float(theta_g), float(speed_g), float(error))
 
     def update_block(self, theta_g: np.ndarray, speed_g: np.ndarray, error: np.ndarray,
                      first_tick: int, enable_at: int) -> None:
         """update() for each sample of a block (ticks from first_tick, on at enable_at)."""
         trace = np.empty((len(theta_g), len(self.weights)))
         fxlms_block(self.coefficients, self.harmonics, self.table_f, self.table_re,
-                    self.table_im, self.weights, self.status,
+                    self.table_im, self.map_f, self.map_w, self.weights, self.status,
                     # Copies: a received block's columns are read-only views, another
                     # numba specialisation to compile at the first block.
                     *(np.array(x, dtype=np.float64) for x in (theta_g, speed_g, error)),
@@ -396,7 +470,7 @@ class FxlmsController:
         speed = abs(float(self.status[S_SPEED]))
         teeth = float(self.coefficients[C_TEETH])
         if len(self.recent) < 2 or not (math.isfinite(speed) and speed > 0):
-            return self.weights.copy()
+            return self.applied_weights()
         length = min(2 * math.pi / (speed * teeth * self.period), len(self.recent))
         whole = int(length)
         part = length - whole

@@ -41,6 +41,9 @@ from gear_whine_ros.control.fxlms import (
 from gear_whine_ros.core.errors import ParameterError
 from gear_whine_ros.core.jit import kernel_jit
 
+# The observer predicts from the adapted weights alone: it runs without a weight map.
+NO_MAP_F, NO_MAP_W = np.zeros(0), np.zeros((0, 0))
+
 
 @kernel_jit
 def ripple_response(harmonics: np.ndarray, tf: np.ndarray, tre: np.ndarray, tim: np.ndarray,
@@ -67,7 +70,7 @@ def observe(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.ndarra
     f_mesh = c[C_TEETH] * speed / (2.0 * math.pi)
     e = disturbance + gain * ripple_response(harmonics, tf, tre, tim, w, c[C_TEETH] * theta_g,
                                              f_mesh)
-    y = fxlms_update(c, harmonics, tf, tre, tim, w, s, theta_g, speed_g, e)
+    y = fxlms_update(c, harmonics, tf, tre, tim, NO_MAP_F, NO_MAP_W, w, s, theta_g, speed_g, e)
     return y, e
 
 
@@ -92,7 +95,7 @@ def observe_block(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.
         h = harmonics[i]
         y += applied[2 * i] * math.cos(h * phase) + applied[2 * i + 1] * math.sin(h * phase)
     e = disturbance + r
-    fxlms_update(c, harmonics, tf, tre, tim, w, s, theta_g, speed_g, e)
+    fxlms_update(c, harmonics, tf, tre, tim, NO_MAP_F, NO_MAP_W, w, s, theta_g, speed_g, e)
     if block_end:
         for i in range(n):
             applied[i] = w[i]
@@ -111,6 +114,9 @@ class Observer:
             # would be both the plant and the model here, and show no error at all.
             raise ParameterError("a what-if or observer predicts with the FxLMS's table: "
                                  "path_gain_error and path_phase_error must be 1 and 0")
+        if controller.weight_map is not None:
+            raise ParameterError("a what-if or observer predicts from the adapted weights "
+                                 "alone: it runs without a weight map")
         self.controller = controller
         self.applied = np.zeros(len(controller.weights) + 1)  # block transport: in force
 

@@ -35,6 +35,7 @@ class SecondaryPath:
     error_signal: str
     coherence: np.ndarray | None = None
     source: str = ""
+    file: str = ""  # the table's file name ("" for one identified in memory)
 
     def __post_init__(self) -> None:
         f = np.asarray(self.frequency, dtype=float)
@@ -135,6 +136,7 @@ def load_secondary_path(path: str | Path) -> SecondaryPath:
             error_signal=error_signal,
             coherence=data[:, col["coherence"]] if "coherence" in col else None,
             source=f"secondary path {path}",
+            file=Path(path).name,
         )
     except ValueError as exc:
         raise InputFileError(f"secondary path {path}: {exc}") from None

@@ -82,7 +82,7 @@ class RigRun:
 def _overrides(out: Path, mode: str, duration: float, rate: float | None,
                foxglove: int | None = None, transport: str | None = None,
                block_size: int | None = None, namespace: str = "/",
-               profiles: dict[str, str] | None = None) -> dict:
+               profiles: dict[str, str] | None = None, weight_map: str | None = None) -> dict:
     plant = {"mode": mode, "duration": float(duration),
              "summary_file": str((out / "plant_summary.json").resolve())}
     # The FxLMS is a managed node: brought to active at start (a CAN drive enabled). In
@@ -102,6 +102,8 @@ def _overrides(out: Path, mode: str, duration: float, rate: float | None,
     for key, value in (profiles or {}).items():  # the rig's nodes (not the recorder)
         for name in ("plant_node", "pid_node", "fxlms_node"):
             sections.setdefault(name, {})[key] = value
+    if weight_map is not None:
+        sections["fxlms_node"]["weight_map"] = str(Path(weight_map).resolve())
     # Fully qualified: rcl applies a section named plant_node to /plant_node only.
     return {qualified_name(namespace, name): {"ros__parameters": values}
             for name, values in sections.items()}
@@ -189,7 +191,8 @@ def prepare(controller: str, duration: float, out: Path, mode: str = "lockstep",
             rate: float | None = None, params: Path | None = None,
             foxglove: int | None = None, transport: str | None = None,
             block_size: int | None = None, namespace: str = "/",
-            profiles: dict[str, str] | None = None) -> tuple[list[Path], GraphSetup]:
+            profiles: dict[str, str] | None = None, weight_map: str | None = None
+            ) -> tuple[list[Path], GraphSetup]:
     """Check everything and write overrides.yaml; nothing is started yet.
 
     foxglove: the live view's port (None: no live view); one in use is refused here,
@@ -211,7 +214,7 @@ def prepare(controller: str, duration: float, out: Path, mode: str = "lockstep",
     if params is not None:
         files.append(Path(params))
     overrides = _overrides(out, mode, duration, rate, foxglove, transport, block_size,
-                           namespace, profiles)
+                           namespace, profiles, weight_map)
     out.mkdir()
     (out / "logs").mkdir()
     override_file = out / "overrides.yaml"
@@ -251,6 +254,11 @@ def _check_table(setup: GraphSetup) -> None:
             f"{', '.join(f'{f:g}' for f in gap)} Hz")
     if (message := inverter_mismatch(str(table), setup.inverter)) is not None:
         warnings.warn(message, stacklevel=3)
+    if setup.fxlms_options.get("weight_map"):
+        from gear_whine_ros.control.weight_map import load_weight_map
+
+        load_weight_map(setup.fxlms_options["weight_map"]).require(
+            setup.fxlms.error_signal, setup.fxlms.harmonics, (lo, hi))
 
 
 def run_rig(controller: str, duration: float, out: Path, mode: str = "lockstep",
@@ -258,7 +266,8 @@ def run_rig(controller: str, duration: float, out: Path, mode: str = "lockstep",
             domain_id: int | None = None, echo: bool = True,
             foxglove: int | None = None, transport: str | None = None,
             block_size: int | None = None, compose: bool | None = None,
-            namespace: str = "/", profiles: dict[str, str] | None = None) -> RigRun:
+            namespace: str = "/", profiles: dict[str, str] | None = None,
+            weight_map: str | None = None) -> RigRun:
     """Start the graph, wait for the plant to finish, stop the rest; see the module doc.
 
     foxglove: a port to run the live view (foxglove_node) on as well; None: without.
@@ -269,7 +278,7 @@ def run_rig(controller: str, duration: float, out: Path, mode: str = "lockstep",
     """
     out = Path(out)
     files, setup = prepare(controller, duration, out, mode, rate, params, foxglove,
-                           transport, block_size, namespace, profiles)
+                           transport, block_size, namespace, profiles, weight_map)
     if compose is None:
         compose = composed_by_default(setup.transport.transport, mode)
     env = _environment(domain_id, realtime=mode == "realtime")

@@ -23,6 +23,7 @@ from gear_whine_ros.control.fxlms import (
     N_STATUS,
     S_ENABLED,
     FxlmsController,
+    applied_weights,
     fxlms_update,
 )
 from gear_whine_ros.control.pid import (
@@ -43,8 +44,9 @@ from gear_whine_ros.physics.sensors import N_NOISE, measure_rows
 def run_loop(y: np.ndarray, daq: np.ndarray, steps: int, h: float, p: np.ndarray,
              kx: np.ndarray, kc: np.ndarray, kz: np.ndarray, work: np.ndarray,
              pid_c: np.ndarray, pid_s: np.ndarray, fx_c: np.ndarray, fx_h: np.ndarray,
-             tf: np.ndarray, tre: np.ndarray, tim: np.ndarray, fx_w: np.ndarray,
-             fx_s: np.ndarray, error_col: int, enable_at: int, first_tick: int,
+             tf: np.ndarray, tre: np.ndarray, tim: np.ndarray, mf: np.ndarray,
+             mw: np.ndarray, fx_w: np.ndarray, fx_s: np.ndarray, error_col: int,
+             enable_at: int, first_tick: int,
              hold: np.ndarray, extra: np.ndarray, rows: np.ndarray, steady: np.ndarray,
              ripple: np.ndarray, weights: np.ndarray, sensors_on: bool, sen_c: np.ndarray,
              sen_s: np.ndarray, noise: np.ndarray, mc: np.ndarray, ms: np.ndarray,
@@ -67,13 +69,12 @@ def run_loop(y: np.ndarray, daq: np.ndarray, steps: int, h: float, p: np.ndarray
         steady[k] = pid_update(pid_c, pid_s, row[kn.O_VEL])
         if first_tick + k + 1 >= enable_at:  # tick index from 1, as its stamp k T
             fx_s[S_ENABLED] = 1.0
-        y_k = fxlms_update(fx_c, fx_h, tf, tre, tim, fx_w, fx_s, row[kn.O_POS + 1],
+        y_k = fxlms_update(fx_c, fx_h, tf, tre, tim, mf, mw, fx_w, fx_s, row[kn.O_POS + 1],
                            row[kn.O_VEL + 1], row[error_col]) + extra[k]
         ripple[k] = y_k
         hold[0] = y_k
         drive[k] = kn.motor_torque_now(mc, ms, steady[k] + y_k)
-        for i in range(fx_w.shape[0]):
-            weights[k, i] = fx_w[i]
+        applied_weights(fx_c, mf, mw, fx_w, fx_s, weights[k])  # the map's included
     return taken
 
 
@@ -122,7 +123,8 @@ class ClosedLoop:
         pl.substeps_taken += run_loop(
             pl.state, pl.daq, pl.steps, pl.h, pl.p, pl.kx, pl.kc,
             pl.kz, pl.work, self.pid.coefficients, self.pid.state, f.coefficients,
-            f.harmonics, f.table_f, f.table_re, f.table_im, f.weights, f.status,
+            f.harmonics, f.table_f, f.table_re, f.table_im, f.map_f, f.map_w, f.weights,
+            f.status,
             self.error_column, self.enable_tick, pl.ticks, self.hold, extra, rows, steady,
             ripple, weights, on, sensors.coefficients, sensors.state, noise, pl.motor_c,
             pl.motor_s, drive, load, setpoint, feedforward,
@@ -145,4 +147,5 @@ class _Inactive:
         self.table_re = np.zeros(2)
         self.table_im = np.zeros(2)
         self.weights = np.zeros(0)
+        self.map_f, self.map_w = np.zeros(0), np.zeros((0, 0))
         self.status = np.zeros(N_STATUS)

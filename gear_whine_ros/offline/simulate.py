@@ -20,10 +20,12 @@ import numpy as np
 
 from gear_whine_ros.bag.rig_bag import RigBagWriter
 from gear_whine_ros.bag.tick_assembly import TickAssembler, Ticks, record_stamps, ticks_batch
+from gear_whine_ros.contract import run_config
 from gear_whine_ros.contract.topics import MESH_FIELDS
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
 from gear_whine_ros.control.pid import PidGains, PidSpeedController, check_loop_rate
 from gear_whine_ros.control.secondary_path import SecondaryPath
+from gear_whine_ros.control.weight_map import WeightMap
 from gear_whine_ros.core.errors import InputFileError, ParameterError
 from gear_whine_ros.core.progress import Progress
 from gear_whine_ros.offline.block_loop import BlockLoop
@@ -165,6 +167,7 @@ class Control:
     start_time: float = 0.5  # [s] baseline warm-up before the controller switches on
     initial_weights: tuple[float, ...] | None = None  # default: zeros
     adapt: bool = True  # False: the weights stay fixed (a sine dwell)
+    weight_map: WeightMap | None = None  # learned weights per speed (control.weight_map)
 
 
 def run_ticks(duration: float, period: float, transport: Transport) -> int:
@@ -218,7 +221,7 @@ def simulate(
     if control is not None:
         fxlms = FxlmsController(control.config, control.secondary_path, plant.period,
                                 params.teeth_gear, plant.at_start.mesh_frequency,
-                                schedule.speed.range)
+                                schedule.speed.range, control.weight_map)
         if control.initial_weights is not None:
             fxlms.weights[:] = control.initial_weights
         fxlms.adapting = control.adapt
@@ -233,6 +236,8 @@ def simulate(
     weight_fields = fxlms.weight_fields() if fxlms is not None else None
     writer = (RigBagWriter(check_output_dir(out), weight_fields=weight_fields)
               if out is not None else None)
+    if writer is not None:
+        _write_settings(writer, params, control, transport)
     bar = Progress(ticks * plant.period, "simulate") if progress else None
     batches = (_block_batches(plant, pid, fxlms, enable_tick, transport.block_size, ticks,
                               injection, schedule) if transport.blocks
@@ -267,6 +272,21 @@ def simulate(
         result.weights = np.concatenate([b.weights for b in kept])
         result.weights_time = np.concatenate([b.weights_stamps for b in kept]) * 1e-9
     return result
+
+
+def _write_settings(writer: RigBagWriter, params: RigParameters, control: Control | None,
+                    transport: Transport) -> None:
+    """The run's settings into the bag (contract.run_config), as a graph's nodes send them,
+    at the first tick's time as the recorder writes them."""
+    rig, fxlms = run_config.RIG_CONFIG.name, run_config.FXLMS_CONFIG.name
+    at = tick_stamp(1, params.sensor_period)
+    writer.write_config(rig, run_config.encode(rig, run_config.rig_settings(params)), at)
+    if control is not None:
+        settings = run_config.fxlms_settings(
+            control.config, control.secondary_path.file, transport.control_block,
+            control.start_time, params.teeth_gear, params.teeth_pinion,
+            None if control.weight_map is None else control.weight_map.to_json())
+        writer.write_config(fxlms, run_config.encode(fxlms, settings), at)
 
 
 def _stamps(first: int, n: int, period: float) -> np.ndarray:

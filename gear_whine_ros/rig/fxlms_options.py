@@ -16,6 +16,9 @@ class FxlmsNodeOptions:
 
     secondary_path: str = spec("", "path", "secondary-path table CSV (empty: the shipped "
                                 "one of the error signal and transport)", "chosen")
+    weight_map: str = spec("", "path", "weight-map CSV learned per speed (gear-whine map "
+                           "learn; control/weight_map.py), its weights added to the adapted "
+                           "ones; empty: none", "chosen")
     control_start: float = spec(0.5, "s", "time of the stamps at which the controller "
                                  "switches on (before it: the rig runs uncontrolled, the "
                                  "baseline of the same run)", "chosen", low=0.0, high=1e6)

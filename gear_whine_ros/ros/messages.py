@@ -20,7 +20,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, WrenchStamped
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Float64MultiArray, Int64, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray, Int64, MultiArrayDimension, String
 
 from gear_whine_ros.contract.topics import (
     DRIVE_TORQUE,
@@ -41,7 +41,7 @@ from gear_whine_ros.physics.row_fields import ROW_FIELDS, columns
 
 _CLASSES = {f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}": cls
             for cls in (AccelStamped, WrenchStamped, Imu, JointState, Float64MultiArray, Int64,
-                        DiagnosticArray)}
+                        DiagnosticArray, String)}
 
 
 def message_class(msgtype: str) -> type:

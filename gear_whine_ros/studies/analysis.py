@@ -25,6 +25,7 @@ import numpy as np
 from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.contract.topics import TOPICS_BY_NAME
 from gear_whine_ros.core.errors import InputFileError
+from gear_whine_ros.studies import recorded_settings
 
 # The signals of the paper's Figs. 7-10, by topic and field: (label, topic, field, unit).
 SIGNALS = (
@@ -56,6 +57,7 @@ class BagData:
     torque_ripple: np.ndarray
     teeth_gear: int
     rate: float
+    fxlms: dict | None = None  # the FxLMS's recorded settings (contract.run_config)
 
     @property
     def control_start(self) -> float | None:
@@ -63,8 +65,9 @@ class BagData:
         return float(self.time[on[0]]) if len(on) else None
 
 
-def load(path: str | Path, teeth_gear: int = 70) -> BagData:
-    """Read a rig bag (from the offline runner or the node graph)."""
+def load(path: str | Path, teeth_gear: int | None = None) -> BagData:
+    """Read a rig bag (from the offline runner or the node graph); teeth_gear: the run's
+    z_g where the bag does not record it, or to override it (said)."""
     data = read_rig_bag(path)
     need = {"/rig/encoder", "/rig/mesh", "/drive/steady_torque", "/drive/torque_ripple",
             *(topic for _, topic, _, _ in SIGNALS)}
@@ -108,7 +111,8 @@ def load(path: str | Path, teeth_gear: int = 70) -> BagData:
             raise InputFileError(f"bag {path}: {topic} has {len(values)} messages, "
                                  f"the encoder {n}")
     return BagData(time, encoder["position"][:, 1], encoder["velocity"][:, 1], signals, mesh,
-                   steady, ripple, teeth_gear, rate)
+                   steady, ripple, recorded_settings.teeth_gear(data, path, teeth_gear), rate,
+                   recorded_settings.fxlms_of(data, path))
 
 
 def _cut_at_common_end(data: dict, topics: set[str], path: str | Path) -> None:
@@ -191,24 +195,33 @@ def block_phasors(theta_gear: np.ndarray, teeth_gear: int, signals: Sequence[np.
                   orders: tuple[int, ...], block_periods: int
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
     """Order phasors per block of `block_periods` whole mesh periods (by the encoder
-    angle; the last, partial block dropped), each block's mean removed:
-    (2 / N) sum (x_k - mean) exp(-j h phase_k). Returns the samples kept (a mask), their
-    block index, the samples per block and, per signal, its (blocks, orders) phasors."""
+    angle; the last, partial block dropped), Hann-weighted over each block's phase span,
+    each block's weighted mean removed: 2 sum w_k (x_k - mean) exp(-j h phase_k) / sum w_k.
+
+    The weighting is for leakage: a block ends on the sample nearest its last period's
+    end, not on it (55.6 samples per period at mesh 180 Hz and 10 kHz), and unweighted the
+    high mesh orders of an acceleration (order 16 of y_g'' at 2.7 m/s^2) leak into orders
+    1-3 at -40 dB of themselves, above a weak order 1. Hann's sidelobes fall as the cube
+    of the distance. Returns the samples kept (a mask), their block index, the samples
+    per block and, per signal, its (blocks, orders) phasors."""
     phase = teeth_gear * theta_gear
-    block = ((phase - phase[0]) // (2 * math.pi * block_periods)).astype(np.int64)
+    span = 2 * math.pi * block_periods
+    block = ((phase - phase[0]) // span).astype(np.int64)
     whole = block < block[-1]
     block, phase = block[whole], phase[whole]
     count = np.bincount(block).astype(float)
+    weight = 1.0 - np.cos(2 * math.pi * ((phase - phase[0]) % span) / span)
+    total_weight = np.bincount(block, weight)
     kept = [x[whole] for x in signals]
-    means = [np.bincount(block, x) / count for x in kept]
+    means = [np.bincount(block, weight * x) / total_weight for x in kept]
     out = [np.empty((len(count), len(orders)), dtype=complex) for _ in signals]
     for i, h in enumerate(orders):
-        carrier = np.exp(-1j * h * phase)
+        carrier = weight * np.exp(-1j * h * phase)
         total = np.bincount(block, carrier.real) + 1j * np.bincount(block, carrier.imag)
         for x, mean, phasors in zip(kept, means, out, strict=True):
             sums = (np.bincount(block, x * carrier.real)
                     + 1j * np.bincount(block, x * carrier.imag))
-            phasors[:, i] = 2.0 / count * (sums - mean * total)
+            phasors[:, i] = 2.0 / total_weight * (sums - mean * total)
     return whole, block, count, out
 
 

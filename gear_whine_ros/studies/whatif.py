@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
-from gear_whine_ros.contract.error_signals import SIGNALS
+from gear_whine_ros.contract.error_signals import CONTROLLERS, SIGNALS
 from gear_whine_ros.contract.topics import (
     ENCODER,
     TORQUE_RIPPLE,
@@ -40,7 +40,7 @@ from gear_whine_ros.control.secondary_path import SecondaryPath
 from gear_whine_ros.core.errors import InputFileError
 from gear_whine_ros.core.jit import kernel_jit
 from gear_whine_ros.rig.transport import Transport
-from gear_whine_ros.studies import analysis
+from gear_whine_ros.studies import analysis, recorded_settings
 
 # Where each error signal is recorded: topic, field (velocity: the gear's column), unit.
 ERROR_FIELDS = {name: (s.topic.name, s.field, s.unit) for name, s in SIGNALS.items()}
@@ -93,6 +93,7 @@ class Recording:
     teeth_gear: int
     period: float  # [s] between ticks
     source: str
+    fxlms: dict | None = None  # the recorded FxLMS's settings (contract.run_config)
 
     @property
     def control_start(self) -> float | None:
@@ -101,12 +102,23 @@ class Recording:
         return float(self.time[on[0]]) if len(on) else None
 
 
-def read_recording(bag: str | Path, error_signal: str, teeth_gear: int = 70) -> Recording:
-    """The what-if's inputs from a rig bag; an InputFileError says what is missing."""
-    if error_signal not in ERROR_FIELDS:
+def read_recording(bag: str | Path, error_signal: str | None = None,
+                   teeth_gear: int | None = None) -> Recording:
+    """The what-if's inputs from a rig bag; an InputFileError says what is missing.
+    error_signal: None for the recorded FxLMS's, else B's (the bag has no FxLMS).
+    teeth_gear: the run's z_g where the bag does not record it, or to override it (said)."""
+    if error_signal is not None and error_signal not in ERROR_FIELDS:
         raise InputFileError(f"error signal {error_signal!r} is not one of "
                              f"{', '.join(ERROR_FIELDS)}")
     data = read_rig_bag(bag)
+    fxlms = recorded_settings.fxlms_of(data, bag)
+    if error_signal is None:
+        error_signal = fxlms["error_signal"] if fxlms else CONTROLLERS["B"]
+        if error_signal not in ERROR_FIELDS:
+            raise InputFileError(f"bag {bag}: the recorded error signal {error_signal!r} is "
+                                 f"not one of {', '.join(ERROR_FIELDS)}")
+        print(f"error signal {error_signal} ("
+              + ("the bag's FxLMS's)" if fxlms else "B's: the bag records no FxLMS)"), flush=True)
     topic, field, _ = ERROR_FIELDS[error_signal]
     for need in dict.fromkeys((ENCODER.name, topic)):
         if need not in data or len(data[need]["time_ns"]) == 0:
@@ -132,7 +144,8 @@ def read_recording(bag: str | Path, error_signal: str, teeth_gear: int = 70) -> 
     rec = Recording(stamps / 1e9, enc["position"][ie, gear], enc["velocity"][ie, gear],
                     np.asarray(values, dtype=float),
                     _ripple_on_ticks(data.get(TORQUE_RIPPLE.name), stamps, bag),
-                    error_signal, teeth_gear, float(np.median(step)) / 1e9, str(bag))
+                    error_signal, recorded_settings.teeth_gear(data, bag, teeth_gear),
+                    float(np.median(step)) / 1e9, str(bag), fxlms)
     # The controller would hold its output over a bad sample; the prediction cannot.
     for name in ("theta_gear", "gear_speed", "error", "ripple"):
         bad = np.count_nonzero(~np.isfinite(getattr(rec, name)))

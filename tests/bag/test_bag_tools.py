@@ -25,7 +25,7 @@ from gear_whine_ros.bag.mcap_reader import read_mcap
 from gear_whine_ros.bag.raw_writer import RawBagWriter
 from gear_whine_ros.bag.repair import repair
 from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
-from gear_whine_ros.contract.topics import TOPICS_BY_NAME
+from gear_whine_ros.contract.run_config import RECORDED_BY_NAME
 from gear_whine_ros.core.errors import InputFileError
 from gear_whine_ros.offline.simulate import simulate
 from gear_whine_ros.physics.parameters import RigParameters
@@ -60,8 +60,9 @@ def test_bag_info_lists_duration_topics_and_counts(bag: Path) -> None:
     text, complete = info(bag)
     assert complete
     assert "Duration:          0.149900000s" in text
-    assert "Messages:          13500" in text
+    assert "Messages:          13501" in text  # 9 topics x 1500 ticks, /rig/config once
     assert "Topic: /rig/encoder" in text and "Count: 1500" in text
+    assert "Topic: /rig/config" in text and "Count: 1 " in text
     assert "Type: sensor_msgs/msg/JointState" in text
 
 
@@ -151,7 +152,7 @@ def test_wrong_types_missing_topics_and_empty_bags_are_one_line_errors(tmp_path:
     # Every topic there, one of them of another type.
     mistyped = tmp_path / "mistyped"
     source = read_bag(_simulated(tmp_path / "source"))
-    specs = {t: TOPICS_BY_NAME[t] for t in source.topic_names}
+    specs = {t: RECORDED_BY_NAME[t] for t in source.topic_names}
     specs["/drive/torque_ripple"] = dataclasses.replace(
         specs["/drive/torque_ripple"], msgtype="geometry_msgs/msg/AccelStamped")
     with RawBagWriter(mistyped, tuple(specs.values())) as writer:
@@ -182,9 +183,11 @@ def test_bag_info_and_repair_commands(bag: Path, tmp_path: Path) -> None:
     assert fixed.returncode == 0 and "repaired rig.mcap" in fixed.stdout
     after = gear_whine("bag", "info", str(cut))
     assert after.returncode == 0 and "State:             complete" in after.stdout
-    counts = np.array([int(line.split("Count: ")[1].split(" ")[0])
-                       for line in after.stdout.splitlines() if "Count:" in line])
-    assert len(counts) == 9 and np.all(counts == counts[0]) and counts[0] > 0
+    counts = {line.split("Topic: ")[1].split()[0]: int(line.split("Count: ")[1].split(" ")[0])
+              for line in after.stdout.splitlines() if "Count:" in line}
+    assert counts.pop("/rig/config") == 1  # the settings, in the first chunk, are kept
+    ticks = np.array(list(counts.values()))
+    assert len(ticks) == 9 and np.all(ticks == ticks[0]) and ticks[0] > 0
 
 
 def test_repair_skips_a_damaged_chunk_and_keeps_the_chunks_after_it(bag: Path,

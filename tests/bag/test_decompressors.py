@@ -74,7 +74,7 @@ def _is_the_missing_module(text: str, module: str) -> None:
 def test_zstd_chunks_read_without_zstandard(bag: Path, killed: Path,
                                             monkeypatch: pytest.MonkeyPatch) -> None:
     _block(monkeypatch, {"zstandard": None})
-    assert len(read_bag(bag).data) == 10800
+    assert len(read_bag(bag).data) == 10801  # 9 topics x 1200 ticks, /rig/config
     assert repair(killed).messages > 0
     assert read_bag(killed).time_ns.size > 0
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -54,8 +55,10 @@ def _get(msg: object, path: str) -> object:
 
 def test_counts_equal_ticks(recorded: tuple[SimulationResult, Path]) -> None:
     result, bag = recorded
-    assert set(result.counts) == {t.name for t in TICK_TOPICS}
-    assert all(count == TICKS for count in result.counts.values())
+    counts = dict(result.counts)
+    assert counts.pop("/rig/config") == 1  # the run's settings, once
+    assert set(counts) == {t.name for t in TICK_TOPICS}
+    assert all(count == TICKS for count in counts.values())
     assert (bag / "metadata.yaml").is_file()
 
 
@@ -67,6 +70,9 @@ def test_rosbags_reads_every_topic_and_field(recorded: tuple[SimulationResult, P
     with AnyReader([bag], default_typestore=TYPESTORE) as reader:
         for conn, timestamp, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == "/rig/config":  # the run's settings: JSON, once
+                assert json.loads(msg.data)["teeth_gear"] == 70
+                continue
             seen[conn.topic].append((timestamp, msg))
     for topic, fields in expected.items():
         msgs = seen[topic]
@@ -97,6 +103,9 @@ def test_mcap_ros2_decodes_every_message(recorded: tuple[SimulationResult, Path]
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         assert reader.get_header().profile == "ros2"
         for _, channel, message, decoded in reader.iter_decoded_messages():
+            if channel.topic == "/rig/config":
+                assert json.loads(decoded.data)["sensor_rate"] == 10000.0
+                continue
             k = counts[channel.topic]
             for path, values in expected[channel.topic].items():
                 np.testing.assert_array_equal(np.asarray(_get(decoded, path), dtype=float),

@@ -21,6 +21,7 @@ from rosbags.highlevel import AnyReader
 
 from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.contract.error_signals import CONTROLLERS
+from gear_whine_ros.contract.run_config import CONFIG_TOPICS
 from gear_whine_ros.contract.topics import (
     DIAGNOSTICS,
     DRIVE_TORQUE,
@@ -128,6 +129,8 @@ def _largest_difference(graph_bag: Path, offline_bag: Path) -> float:
                     worst = max(worst, float(np.max(np.abs(other - values))) / scale)
                 else:
                     np.testing.assert_array_equal(other, values, err_msg=f"{topic} {name}")
+    for spec in CONFIG_TOPICS:  # the nodes' latched settings, as the offline runner's
+        assert graph[spec.name]["texts"] == offline[spec.name]["texts"], spec.name
     return worst
 
 

@@ -96,19 +96,21 @@ def test_a_recording_cut_short_is_analysed_up_to_the_last_common_tick(bag: Path,
                                                                        tmp_path: Path) -> None:
     from gear_whine_ros.bag.bag_reader import read_bag
     from gear_whine_ros.bag.raw_writer import RawBagWriter
-    from gear_whine_ros.contract.topics import TOPICS_BY_NAME
+    from gear_whine_ros.contract.run_config import RECORDED_BY_NAME
 
     # As a killed recorder leaves it: each topic ends at a slightly different tick.
     source = read_bag(bag)
     cut = tmp_path / "cut"
-    with RawBagWriter(cut, tuple(TOPICS_BY_NAME[t] for t in source.topic_names)) as writer:
-        for k, topic in enumerate(source.topic_names):
+    ticks = [t for t in source.topic_names if RECORDED_BY_NAME[t].per_tick]
+    with RawBagWriter(cut, tuple(RECORDED_BY_NAME[t] for t in source.topic_names)) as writer:
+        for topic in source.topic_names:  # the per-sample topics 0, 7, 14, ... ticks short
             index = source.indices(topic)
-            for i in index[: len(index) - 7 * k]:
+            short = 7 * ticks.index(topic) if topic in ticks else 0
+            for i in index[: len(index) - short]:
                 writer.write(topic, int(source.time_ns[i]), source.data[i])
     with pytest.warns(UserWarning, match="analysed up to"):
         data = analysis.load(cut)
-    shortest = len(source.indices(source.topic_names[0])) - 7 * (len(source.topic_names) - 1)
+    shortest = len(source.indices(ticks[0])) - 7 * (len(ticks) - 1)
     assert len(data.time) == shortest
     full = analysis.load(bag)
     np.testing.assert_array_equal(data.signals["y_g_ddot"], full.signals["y_g_ddot"][:shortest])

@@ -92,15 +92,15 @@ def run_up(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 
 
 def test_b_reduces_the_whine_over_a_run_up(run_up: tuple[Path, Path]) -> None:
-    """y_g'' at orders 1-3, power-averaged over the sweep after the first second: >= 10 dB
-    against the uncontrolled run-up. (Where it falls short, and why: the README.)"""
+    """y_g'' at orders 1-3 after the first second against the uncontrolled run-up: >= 20 dB
+    in every 20 Hz band, >= 30 dB over the sweep (measured 30.5 dB and 35.2 / 37.2 / 35.6
+    dB: docs/studies.md)."""
     controlled, base = (analysis.load(p) for p in run_up)
     att = order_tracking.attenuation_vs_speed(order_tracking.order_track(controlled),
                                               order_tracking.order_track(base), "y_g_ddot")
     print("\n" + order_tracking.table(att))
-    assert np.all(att.sweep >= 10.0)
-    # Order 1 falls short at the low speeds: the bands are named.
-    assert np.any(att.by_band[:, 0] < order_tracking.SHORT_OF_DB)
+    assert np.all(att.sweep >= 30.0)
+    assert np.all(att.by_band >= 20.0)
 
 
 def test_analyze_tracks_the_orders_of_a_run_up_against_its_twin(
