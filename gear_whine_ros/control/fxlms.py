@@ -60,11 +60,12 @@ ERROR_SIGNALS = NAMES
 C_TEETH, C_KAPPA, C_LEAK, C_LIMIT, C_DT, C_DIVERGE, C_RAMP, C_HIGHPASS, C_ADAPT, C_SPEED_LP = (
     range(10)
 )
-N_COEF = 10
+C_SETTLE = 10  # [s] with a weight map: the step size's soft start after switch-on
+N_COEF = 11
 # Status vector.
 S_ENABLED, S_FROZEN, S_RAMP, S_LAST, S_NAN, S_MEAN, S_MEAN_SET, S_DIVERGED, S_SPEED = range(9)
-S_SATURATION, S_BAD_RUN, S_HOLD_RAMP, S_ACCEL = 9, 10, 11, 12
-N_STATUS = 13
+S_SATURATION, S_BAD_RUN, S_HOLD_RAMP, S_ACCEL, S_ON_FOR = 9, 10, 11, 12, 13
+N_STATUS = 14
 MAX_MEAN_SAMPLES = 100_000  # bounds the mesh-period mean's history at a near stand-still
 GEAR_JOINT = 1  # the reference's angle: the gear's encoder (JOINT_NAMES index)
 SATURATION_WINDOW = 0.05  # [s] running average of "at the limit"
@@ -85,6 +86,15 @@ class FxlmsConfig:
     ramp_time: float = 0.05  # [s] fade of the ripple after a freeze
     highpass_hz: float = 5.0  # DC removal of a velocity error signal [Hz]
     speed_filter_hz: float = 5.0  # low-pass of the speed that picks S(h f_mesh) [Hz]
+    # With a weight map: the step size rises from 0 to step_size over this time after
+    # switch-on [s] (a raised cosine; never above it, so within step_size_bound). The
+    # update integrates e x', in which the error's other mesh orders (y_g'' has 2.7 m/s^2
+    # at order 16) beat with the reference: an integrator started at once keeps an offset
+    # of those beats' size, which then decays only with the time constant 2 / kappa
+    # (measured at mesh 200 Hz: order 1 from 35 dB with the map alone to 15 dB within
+    # 5 ms of the adaptation starting). The soft start divides the offset by about the
+    # beats' cycles in it; it also lets the map's ripple reach the error first.
+    map_settle: float = 0.02
     # The controller's model of S against the table: |S| times path_gain_error, its phase
     # plus path_phase_error [deg]. 1 and 0: the table as identified. A study of the
     # robustness to a wrong identification; the FxLMS's stability needs the phase error
@@ -112,6 +122,9 @@ class FxlmsConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > low):
                 raise ParameterError(f"fxlms parameter '{name}' = {value!r} must be finite > 0")
+        if not (math.isfinite(self.map_settle) and 0.0 <= self.map_settle <= 1.0):
+            raise ParameterError(f"fxlms parameter 'map_settle' = {self.map_settle!r} must "
+                                 "be in [0, 1] s")
         if not (math.isfinite(self.leakage) and self.leakage >= 0.0):
             raise ParameterError(f"fxlms parameter 'leakage' = {self.leakage!r} must be >= 0")
         if not (math.isfinite(self.path_gain_error) and 0.01 <= self.path_gain_error <= 100.0):
@@ -243,7 +256,11 @@ def fxlms_update(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.n
     s[S_ACCEL] += c[C_SPEED_LP] * (step / dt - s[S_ACCEL])  # its rate, low-passed again
     f_mesh = c[C_TEETH] * s[S_SPEED] / (2.0 * math.pi)
     frozen = s[S_FROZEN] > 0.5
+    s[S_ON_FOR] += dt
     adapt = c[C_ADAPT] > 0.5 and not frozen
+    soft = 1.0  # the step size's share: a raised cosine over C_SETTLE from switch-on
+    if s[S_ON_FOR] < c[C_SETTLE]:
+        soft = 0.5 - 0.5 * math.cos(math.pi * s[S_ON_FOR] / c[C_SETTLE])
     decay = 1.0 - c[C_LEAK] * dt
     mapped = mf.shape[0] >= 2
     lo, u = _map_place(mf, map_frequency(c, s)) if mapped else (0, 0.0)
@@ -254,7 +271,7 @@ def fxlms_update(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.n
         sn = math.sin(h * phase)
         if adapt:
             sr, si = _interp(h * abs(f_mesh), tf, tre, tim)
-            k = c[C_KAPPA] / max(sr * sr + si * si, 1e-300) * dt
+            k = soft * c[C_KAPPA] / max(sr * sr + si * si, 1e-300) * dt
             w[2 * i] = decay * w[2 * i] - k * e * (sr * cs - si * sn)
             w[2 * i + 1] = decay * w[2 * i + 1] - k * e * (sr * sn + si * cs)
         wc, ws = w[2 * i], w[2 * i + 1]
@@ -360,6 +377,7 @@ class FxlmsController:
             float(teeth_gear), config.step_size, config.leakage, config.output_limit, period,
             config.divergence_factor, config.ramp_time, highpass, 1.0,
             1.0 - math.exp(-2.0 * math.pi * config.speed_filter_hz * period),
+            config.map_settle if weight_map is not None else 0.0,
         ])
         self.harmonics = np.array(config.harmonics, dtype=np.int64)
         self.table_f = np.ascontiguousarray(path.frequency, dtype=float)

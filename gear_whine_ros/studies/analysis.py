@@ -192,7 +192,7 @@ def order_amplitudes(theta_gear: np.ndarray, x: np.ndarray, teeth_gear: int,
 
 
 def block_phasors(theta_gear: np.ndarray, teeth_gear: int, signals: Sequence[np.ndarray],
-                  orders: tuple[int, ...], block_periods: int
+                  orders: tuple[int, ...], block_periods: int, hann: bool = True
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
     """Order phasors per block of `block_periods` whole mesh periods (by the encoder
     angle; the last, partial block dropped), Hann-weighted over each block's phase span,
@@ -202,7 +202,8 @@ def block_phasors(theta_gear: np.ndarray, teeth_gear: int, signals: Sequence[np.
     end, not on it (55.6 samples per period at mesh 180 Hz and 10 kHz), and unweighted the
     high mesh orders of an acceleration (order 16 of y_g'' at 2.7 m/s^2) leak into orders
     1-3 at -40 dB of themselves, above a weak order 1. Hann's sidelobes fall as the cube
-    of the distance. Returns the samples kept (a mask), their block index, the samples
+    of the distance. `hann=False` weights every sample alike (a block's whole length
+    counts, for timing to a block of 2 periods). Returns the samples kept (a mask), their block index, the samples
     per block and, per signal, its (blocks, orders) phasors."""
     phase = teeth_gear * theta_gear
     span = 2 * math.pi * block_periods
@@ -210,7 +211,8 @@ def block_phasors(theta_gear: np.ndarray, teeth_gear: int, signals: Sequence[np.
     whole = block < block[-1]
     block, phase = block[whole], phase[whole]
     count = np.bincount(block).astype(float)
-    weight = 1.0 - np.cos(2 * math.pi * ((phase - phase[0]) % span) / span)
+    weight = (1.0 - np.cos(2 * math.pi * ((phase - phase[0]) % span) / span) if hann
+              else np.ones(len(phase)))
     total_weight = np.bincount(block, weight)
     kept = [x[whole] for x in signals]
     means = [np.bincount(block, weight * x) / total_weight for x in kept]

@@ -333,8 +333,10 @@ def residual_envelope(time: np.ndarray, theta_gear: np.ndarray, teeth_gear: int,
     Block times are the blocks' mean sample times [s]; the last, partial block is
     dropped. The mean is removed per block (a velocity error carries the speed).
     """
+    # Unweighted: over 2 periods a Hann window leaves about one, and the convergence
+    # time is read to a block (measured: order 1 then 25 ms later than 2 / kappa ln 10).
     whole, block, count, (d_h, e_h) = analysis.block_phasors(theta_gear, teeth_gear, (d, e),
-                                                             orders, BLOCK_PERIODS)
+                                                             orders, BLOCK_PERIODS, hann=False)
     times = np.bincount(block, time[whole]) / count
     with np.errstate(divide="ignore", invalid="ignore"):  # nothing at the order: nan
         out = 20 * np.log10(np.abs(e_h) / np.abs(d_h))

@@ -1,9 +1,5 @@
 """Learning a weight map over a sweep, and what it gives: the weights a stationary run
-converges to, a warm start, the map recorded in the bag.
-
-The warm start's target was 20 dB at every order within 50 ms: orders 2 and 3 are
-there (36 dB), order 1 reaches 17 dB at 50 ms and 20 dB within 100 ms, which is what
-this asserts (docs/studies.md)."""
+converges to, a warm start within 50 ms, the map recorded in the bag."""
 
 from __future__ import annotations
 
@@ -66,8 +62,10 @@ def _order_attenuation(run: Path, base: Path) -> tuple[np.ndarray, np.ndarray]:
     return t[:n], 20 * np.log10(np.abs(d[:n]) / np.abs(e[:n]))
 
 
-def test_a_warm_start_on_the_map_reaches_20_db_within_100_ms(learned, tmp_path: Path
-                                                             ) -> None:
+def test_a_warm_start_on_the_map_reaches_20_db_within_50_ms(learned, tmp_path: Path) -> None:
+    """B switched on at mesh 200 Hz with the map: every order of y_g'' 20 dB below the
+    uncontrolled twin in every block of 2 mesh periods that starts 50 ms after the
+    switch or later (measured 31-34 dB at order 1, 43-55 dB at orders 2 and 3)."""
     learned.weight_map.write(tmp_path / "map.csv")
     common = ["--duration", "1.3", "--quiet", "--speed-profile", "constant:200"]
     assert cli_main(["simulate", *common, "--out", str(tmp_path / "base")]) == 0
@@ -75,12 +73,10 @@ def test_a_warm_start_on_the_map_reaches_20_db_within_100_ms(learned, tmp_path: 
                      "B", "--control-start", str(WARM_ON), "--weight-map",
                      str(tmp_path / "map.csv")]) == 0
     t, att = _order_attenuation(tmp_path / "warm", tmp_path / "base")
-    start = t - 2 / 200.0 / 2  # each block's start
-    at_50, at_100 = start >= WARM_ON + 0.05, start >= WARM_ON + 0.1
-    print(f"\nwarm start: attenuation 50 ms after the switch {np.round(att[at_50][0], 1)} "
-          f"dB, 100 ms after {np.round(att[at_100][0], 1)} dB")
-    assert np.all(att[at_50][:, 1:] >= 30.0) and np.all(att[at_50][:, 0] >= 15.0)
-    assert np.all(att[at_100] >= 20.0)
+    late = t - 2 / 200.0 / 2 >= WARM_ON + 0.05  # blocks that start 50 ms after the switch
+    print(f"\nwarm start: attenuation from 50 ms after the switch on, lowest per order "
+          f"{np.round(att[late].min(axis=0), 1)} dB")
+    assert np.all(att[late] >= 20.0)
     # The map and its rows are recorded with the run's settings.
     recorded = json.loads(analysis.read_rig_bag(tmp_path / "warm")["/fxlms/config"]["texts"][0])
     rows = np.array(recorded["weight_map"]["rows"])
