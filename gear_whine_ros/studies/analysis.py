@@ -203,8 +203,8 @@ def block_phasors(theta_gear: np.ndarray, teeth_gear: int, signals: Sequence[np.
     high mesh orders of an acceleration (order 16 of y_g'' at 2.7 m/s^2) leak into orders
     1-3 at -40 dB of themselves, above a weak order 1. Hann's sidelobes fall as the cube
     of the distance. `hann=False` weights every sample alike (a block's whole length
-    counts, for timing to a block of 2 periods). Returns the samples kept (a mask), their block index, the samples
-    per block and, per signal, its (blocks, orders) phasors."""
+    counts, for timing to a block of 2 periods). Returns the samples kept (a mask), their
+    block index, the samples per block and, per signal, its (blocks, orders) phasors."""
     phase = teeth_gear * theta_gear
     span = 2 * math.pi * block_periods
     block = ((phase - phase[0]) // span).astype(np.int64)
