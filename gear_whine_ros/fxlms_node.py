@@ -57,15 +57,15 @@ from gear_whine_ros.contract.topics import (
     FXLMS_WEIGHTS,
     SENSOR_BLOCK,
 )
+from gear_whine_ros.control.error_source import ErrorSource
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
 from gear_whine_ros.control.observer import Observer
 from gear_whine_ros.control.secondary_path import command_path_mismatch, load_secondary_path
 from gear_whine_ros.control.weight_map import load_weight_map
-from gear_whine_ros.core.errors import GearWhineError
+from gear_whine_ros.core.errors import GearWhineError, ParameterError
 from gear_whine_ros.core.resources import secondary_path_file
 from gear_whine_ros.drive.drive_options import DriveOptions
 from gear_whine_ros.drive.lifecycle import ACTIVE, INACTIVE, UNCONFIGURED
-from gear_whine_ros.offline.closed_loop import ERROR_COLUMNS
 from gear_whine_ros.physics.motor import HarmonicRipple
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.rig.fxlms_options import FxlmsNodeOptions
@@ -179,7 +179,7 @@ class FxlmsNode(LifecycleNode):
             self.subscribe_sample_topics(signal)
         else:
             # Serialized in (read in place): a block costs microseconds.
-            self.error_column = 1 + ERROR_COLUMNS[signal]  # the time column first
+            self.errors = ErrorSource(signal, rig)  # a row's column, or D's estimate
             self.blocks = BlockWire(SAMPLE_ROWS, SENSOR_COLUMNS)
             self.create_subscription(Float64MultiArray, SENSOR_BLOCK.relative, self.on_block,
                                      qos(SENSOR_BLOCK, realtime.realtime), raw=True)
@@ -193,6 +193,10 @@ class FxlmsNode(LifecycleNode):
         self.encoder = MessageReader(ENCODER, ("position", "velocity"))
         self.create_subscription(JointState, ENCODER.relative, self.on_encoder, qos(ENCODER),
                                  raw=True)
+        if SIGNALS[signal].virtual:
+            raise ParameterError(f"observer mode adapts on a recorded error signal; "
+                                 f"{signal} is estimated from two topics (run it offline: "
+                                 "gear-whine whatif)")
         self.velocity_error = signal == "gear_angular_velocity"  # from the encoder itself
         if not self.velocity_error:
             spec, field = SIGNALS[signal].topic, SIGNALS[signal].field
@@ -207,7 +211,8 @@ class FxlmsNode(LifecycleNode):
             self._report_bad()  # no block of this graph's size: nothing to answer
             return
         first = round(rows[0, 0] / self.period)  # tick index, from 1 as its stamp k T
-        theta, speed, error = rows[:, GEAR_ANGLE], rows[:, GEAR_SPEED], rows[:, self.error_column]
+        theta, speed = rows[:, GEAR_ANGLE], rows[:, GEAR_SPEED]
+        error = self.errors.of_rows(rows[:, 1:])  # the time column first
         if not self.transport.blocks:
             self.answer_tick(first, theta[0], speed[0], error[0])
             return

@@ -19,12 +19,13 @@ from gear_whine_ros import __version__
 from gear_whine_ros.cli import bags as cli_bags
 from gear_whine_ros.cli import drive as cli_drive
 from gear_whine_ros.cli.args import int_in, positive_float
-from gear_whine_ros.contract.error_signals import NAMES
+from gear_whine_ros.contract.error_signals import CONTROLLERS, NAMES
 from gear_whine_ros.core.errors import GearWhineError
 
 EXIT_USAGE = 2
 # Mirrors control.fxlms.ERROR_SIGNALS (kept literal so --help needs no numba import).
 ERROR_SIGNAL_CHOICES = NAMES
+CONTROLLER_CHOICES = tuple(CONTROLLERS)  # A, B, C of the paper and D
 
 
 _table_points = int_in(8, 1_000_000)
@@ -114,9 +115,10 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--config", metavar="FILE",
                      help="ROS 2 parameter YAML (sections plant_node, pid_node, /**)")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
-    sim.add_argument("--controller", choices=("none", "A", "B", "C"), default="none",
+    sim.add_argument("--controller", choices=("none", *CONTROLLER_CHOICES), default="none",
                      help="FxLMS torque-ripple controller: A gear angular vibration, B "
-                          "drive-shaft LOA acceleration, C pinion angular acceleration")
+                          "drive-shaft LOA acceleration, C pinion angular acceleration, D "
+                          "the mesh force estimated from both bearings (a virtual sensor)")
     _fxlms_arguments(sim)
     _weight_map_argument(sim)
     sim.add_argument("--control-start", type=float, default=0.5, metavar="S",
@@ -190,7 +192,7 @@ def _parser() -> argparse.ArgumentParser:
                                      "(as ros2 launch would), record the bag to DIR/bag, stop "
                                      "everything cleanly and analyse the bag.")
     # Required unless --check-realtime (checked in _rig, in argparse's words).
-    rig.add_argument("--controller", choices=("none", "A", "B", "C"))
+    rig.add_argument("--controller", choices=("none", *CONTROLLER_CHOICES))
     rig.add_argument("--duration", type=positive_float, metavar="S",
                      help="simulated time [s]")
     rig.add_argument("--out", metavar="DIR",
@@ -229,7 +231,7 @@ def _parser() -> argparse.ArgumentParser:
     ident = sub.add_parser("identify", help="identify secondary-path tables (chirp, H1)",
                            description="Identify S(f) from the torque-ripple command to "
                                        "error signals with the PID holding speed.")
-    ident.add_argument("--error", choices=("A", "B", "C", "all", *ERROR_SIGNAL_CHOICES),
+    ident.add_argument("--error", choices=(*CONTROLLER_CHOICES, "all", *ERROR_SIGNAL_CHOICES),
                        required=True, help="a controller's error signal, or all signals")
     ident.add_argument("--out", metavar="FILE", required=True,
                        help="table file (a directory for --error all)")
@@ -253,7 +255,7 @@ def _parser() -> argparse.ArgumentParser:
                                       "predicts its ripple's effect. Prints the predicted "
                                       "attenuation and convergence per order.")
     what.add_argument("bag", help="rosbag2 directory (MCAP)")
-    what.add_argument("--controller", choices=("A", "B", "C"),
+    what.add_argument("--controller", choices=CONTROLLER_CHOICES,
                       help="the controller whose error signal is used (default: the bag's "
                            "FxLMS's, else B); the other FxLMS settings default to the bag's "
                            "(/fxlms/config) too")
@@ -277,7 +279,7 @@ def _parser() -> argparse.ArgumentParser:
                                            "sweep to the highest, keep each converged "
                                            "block's weights (studies/map_learning.py).")
     learn.add_argument("--out", metavar="FILE", required=True, help="the map's CSV file")
-    learn.add_argument("--controller", choices=("A", "B", "C"), default="B")
+    learn.add_argument("--controller", choices=CONTROLLER_CHOICES, default="B")
     _fxlms_arguments(learn)
     learn.add_argument("--from", dest="low", type=positive_float, default=100.0, metavar="HZ",
                        help="the sweep's lowest mesh frequency (default 100)")

@@ -30,8 +30,8 @@ RIG_CONFIG = TopicSpec(
     "/rig/config",
     "std_msgs/msg/String",
     None,
-    "data = the rig's settings as a JSON object (tooth counts, sensor rate, profiles; "
-    "docs/recordings.md), once at start",
+    "data = the rig's settings as a JSON object (tooth counts, sensor rate, profiles, "
+    "bearings; docs/recordings.md), once at start",
     qos=LATCHED_QOS,
     per_tick=False,
 )
@@ -59,6 +59,10 @@ RIG_KEYS: dict[str, tuple[str, str, str]] = {
     "load_torque": ("float", "N m", "the load torque at the start"),
     "speed_profile": ("str", "-", "the speed profile as written ('' constant)"),
     "load_profile": ("str", "-", "the load profile as written ('' constant)"),
+    "mass_gear": ("float", "kg", "m_g: the mesh-force estimate's bearing model"),
+    "mass_pinion": ("float", "kg", "m_p"),
+    "bearing_stiffness_y": ("float", "N/m", "k_y, along the line of action"),
+    "bearing_damping_y": ("float", "N s/m", "c_y, along the line of action"),
 }
 FXLMS_KEYS: dict[str, tuple[str, str, str]] = {
     "error_signal": ("str", "-", "the error signal (contract/error_signals.py)"),
@@ -135,7 +139,10 @@ def rig_settings(params: object) -> dict:
             "mesh_frequency": float(params.mesh_frequency),
             "load_torque": float(params.load_torque),
             "speed_profile": str(params.speed_profile),
-            "load_profile": str(params.load_profile)}
+            "load_profile": str(params.load_profile),
+            "mass_gear": float(params.mass_gear), "mass_pinion": float(params.mass_pinion),
+            "bearing_stiffness_y": float(params.bearing_stiffness_y),
+            "bearing_damping_y": float(params.bearing_damping_y)}
 
 
 def fxlms_settings(config: object, secondary_path: str, block_size: int,

@@ -37,7 +37,7 @@ if TYPE_CHECKING:
     from gear_whine_ros.rig.transport import Transport
 
 # none and control.fxlms.CONTROLLERS' keys (literal here: see the module docstring).
-CONTROLLER_SETUPS = ("none", "A", "B", "C")
+CONTROLLER_SETUPS = ("none", "A", "B", "C", "D")
 
 RIG, TRANSPORT = "physics.parameters:RigParameters", "rig.transport:Transport"
 

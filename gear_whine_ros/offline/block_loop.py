@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from gear_whine_ros.control.error_source import ErrorSource
 from gear_whine_ros.control.fxlms import FxlmsController
 from gear_whine_ros.control.pid import PidSpeedController
-from gear_whine_ros.offline.closed_loop import ERROR_COLUMNS
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.motor import HarmonicRipple, MotorCommand
 from gear_whine_ros.physics.plant import Plant
@@ -42,7 +42,7 @@ class BlockLoop:
         self.fxlms = fxlms
         self.block_size = block_size
         self.enable_tick = enable_tick
-        self.error_column = ERROR_COLUMNS[fxlms.config.error_signal] if fxlms else 0
+        self.errors = ErrorSource(fxlms.config.error_signal, plant.params) if fxlms else None
         self.command = MotorCommand(pid.output)
         self.ripple: HarmonicRipple | None = None
         self.schedule = schedule if schedule is not None and not schedule.constant else None
@@ -58,9 +58,9 @@ class BlockLoop:
             if (ahead := self.schedule.feedforward(self.plant.time)) is not None:
                 self.pid.set_feedforward(float(ahead))
         steady = self.pid.update_block(rows[:, kn.O_VEL])
-        if self.fxlms is not None:
+        if self.fxlms is not None and self.errors is not None:
             self.fxlms.update_block(rows[:, kn.O_POS + 1], rows[:, kn.O_VEL + 1],
-                                    rows[:, self.error_column], first, self.enable_tick)
+                                    self.errors.of_rows(rows), first, self.enable_tick)
             self.ripple = self.fxlms.harmonic_ripple(self.plant.time)
         self.command = MotorCommand(steady, self.ripple)
         return rows, applied

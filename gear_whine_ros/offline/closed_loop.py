@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from gear_whine_ros.contract.error_signals import SIGNALS
+from gear_whine_ros.control.error_source import ErrorSource
 from gear_whine_ros.control.fxlms import (
     N_COEF,
     N_STATUS,
@@ -26,6 +27,7 @@ from gear_whine_ros.control.fxlms import (
     applied_weights,
     fxlms_update,
 )
+from gear_whine_ros.control.mesh_force_estimator import MeshForceEstimator, estimate_sample
 from gear_whine_ros.control.pid import (
     C_FF,
     C_SETPOINT,
@@ -51,11 +53,12 @@ def run_loop(y: np.ndarray, daq: np.ndarray, steps: int, h: float, p: np.ndarray
              ripple: np.ndarray, weights: np.ndarray, sensors_on: bool, sen_c: np.ndarray,
              sen_s: np.ndarray, noise: np.ndarray, mc: np.ndarray, ms: np.ndarray,
              drive: np.ndarray, load: np.ndarray, setpoint: np.ndarray,
-             feedforward: np.ndarray) -> int:
+             feedforward: np.ndarray, est_c: np.ndarray, est_s: np.ndarray) -> int:
     """len(rows) ticks of plant + PID + FxLMS (see the module docstring for the timing);
     with `sensors_on` each row goes through the sensors (physics.sensors) first; load[k]
     is M_L over tick k's period, setpoint[k] the PID's set point at its end and
-    feedforward[k] its feed-forward for the next period."""
+    feedforward[k] its feed-forward for the next period. error_col < 0: the error is the
+    mesh-force estimate (control.mesh_force_estimator, est_c and est_s) from y_g'', y_p''."""
     taken = 0
     for k in range(rows.shape[0]):
         command = pid_s[S_OUTPUT] + hold[0]
@@ -69,8 +72,12 @@ def run_loop(y: np.ndarray, daq: np.ndarray, steps: int, h: float, p: np.ndarray
         steady[k] = pid_update(pid_c, pid_s, row[kn.O_VEL])
         if first_tick + k + 1 >= enable_at:  # tick index from 1, as its stamp k T
             fx_s[S_ENABLED] = 1.0
+        if error_col >= 0:
+            error = row[error_col]
+        else:
+            error = estimate_sample(est_c, est_s, row[kn.O_ACC + 1], row[kn.O_ACC + 3])
         y_k = fxlms_update(fx_c, fx_h, tf, tre, tim, mf, mw, fx_w, fx_s, row[kn.O_POS + 1],
-                           row[kn.O_VEL + 1], row[error_col]) + extra[k]
+                           row[kn.O_VEL + 1], error) + extra[k]
         ripple[k] = y_k
         hold[0] = y_k
         drive[k] = kn.motor_torque_now(mc, ms, steady[k] + y_k)
@@ -95,6 +102,9 @@ class ClosedLoop:
         self.error_column = ERROR_COLUMNS[fxlms.config.error_signal] if fxlms else 0
         self.enable_tick = enable_tick if fxlms is not None else 2**62
         self.hold = np.zeros(1)
+        source = ErrorSource(fxlms.config.error_signal, plant.params) if fxlms else None
+        self.estimator = (source.estimator if source is not None and source.estimator
+                          is not None else MeshForceEstimator(1.0, 1.0, 0.0, 1.0, plant.period))
 
     def run(self, rows: np.ndarray, steady: np.ndarray, ripple: np.ndarray,
             weights: np.ndarray | None = None, extra: np.ndarray | None = None,
@@ -127,7 +137,8 @@ class ClosedLoop:
             f.status,
             self.error_column, self.enable_tick, pl.ticks, self.hold, extra, rows, steady,
             ripple, weights, on, sensors.coefficients, sensors.state, noise, pl.motor_c,
-            pl.motor_s, drive, load, setpoint, feedforward,
+            pl.motor_s, drive, load, setpoint, feedforward, self.estimator.coefficients,
+            self.estimator.state,
         )
         pl.ticks += n
         if n:

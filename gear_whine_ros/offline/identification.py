@@ -29,6 +29,7 @@ import numpy as np
 from scipy import signal
 
 from gear_whine_ros.contract.error_signals import CONTROLLERS
+from gear_whine_ros.control.error_source import ErrorSource
 from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.pid import PidGains
 from gear_whine_ros.control.secondary_path import COMMAND_PATH, SecondaryPath
@@ -95,8 +96,7 @@ def identify(params: RigParameters, gains: PidGains | None = None,
     band = (f >= settings.f_low) & (f <= settings.f_high)
     paths = {}
     for name in signals:
-        col = ERROR_COLUMNS[name]
-        y = (run.rows[:, col] - base.rows[:, col])[sweep]
+        y = (_errors(name, params, run.rows) - _errors(name, params, base.rows))[sweep]
         _, pxy = signal.csd(x, y, **kw)
         _, pyy = signal.welch(y, **kw)
         h1 = pxy / pxx
@@ -104,6 +104,11 @@ def identify(params: RigParameters, gains: PidGains | None = None,
         paths[name] = SecondaryPath(f[band], h1[band], name, coherence=coherence[band],
                                     source=f"identified ({name})")
     return paths
+
+
+def _errors(name: str, params: RigParameters, rows: np.ndarray) -> np.ndarray:
+    """A run's error signal from its rows (a virtual one estimated from its start)."""
+    return ErrorSource(name, params).of_rows(rows)
 
 
 def _other_noise(sensors: SensorParameters) -> SensorParameters:
@@ -134,9 +139,9 @@ def sine_dwell(params: RigParameters, error_signal: str, harmonic: int,
                       adapt=False)
     dwell = simulate(params, duration, gains, progress=False, control=control,
                      transport=transport, sensors=sensors, inverter=inverter)
-    col = ERROR_COLUMNS[error_signal]
     n = round(periods * rate / params.mesh_frequency)
-    diff = (dwell.rows[:, col] - base.rows[:, col])[-n:]
+    diff = (_errors(error_signal, params, dwell.rows)
+            - _errors(error_signal, params, base.rows))[-n:]
     phase = params.teeth_gear * dwell.rows[-n:, kn.O_POS + 1]
     # samples: y(k) = A cos(h phi_k) is applied over the next period, like the FxLMS
     # output; blocks: the ripple is A cos(h phi) itself at every instant.
@@ -144,11 +149,12 @@ def sine_dwell(params: RigParameters, error_signal: str, harmonic: int,
 
 
 def error_signal_of(controller: str) -> str:
-    """The error signal of controller A, B or C (see control.fxlms.CONTROLLERS)."""
+    """The error signal of controller A, B, C or D (contract.error_signals.CONTROLLERS)."""
     try:
         return CONTROLLERS[controller]
     except KeyError:
-        raise ValueError(f"controller {controller!r} is not one of A, B, C") from None
+        raise ValueError(f"controller {controller!r} is not one of "
+                         f"{', '.join(CONTROLLERS)}") from None
 
 
 # Parameters recorded in a table's header: a run at another operating point should

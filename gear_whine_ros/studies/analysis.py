@@ -24,7 +24,9 @@ import numpy as np
 
 from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.contract.topics import TOPICS_BY_NAME
+from gear_whine_ros.control.error_source import ErrorSource
 from gear_whine_ros.core.errors import InputFileError
+from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.studies import recorded_settings
 
 # The signals of the paper's Figs. 7-10, by topic and field: (label, topic, field, unit).
@@ -36,9 +38,14 @@ SIGNALS = (
     ("x_g_ddot", "/rig/gear_bearing/imu", "linear_acceleration.x", "m/s^2"),
     ("x_p_ddot", "/rig/pinion_bearing/imu", "linear_acceleration.x", "m/s^2"),
 )
+# Signals computed from the recorded ones: the mesh-force estimate of controller D
+# (control.mesh_force_estimator) from y_g'' and y_p'', with the bag's bearing model.
+ESTIMATED = (("F_N_hat", "N"),)
+UNITS = {label: unit for label, _, _, unit in SIGNALS} | dict(ESTIMATED)
 ORDERS = (1, 2, 3)
 # Levels in dB against the references vibration engineers quote (ISO 1683: 1 um/s^2).
-DB_REFERENCES = {"m/s^2": (1e-6, "1 um/s^2"), "rad/s^2": (1.0, "1 rad/s^2")}
+DB_REFERENCES = {"m/s^2": (1e-6, "1 um/s^2"), "rad/s^2": (1.0, "1 rad/s^2"),
+                 "N": (1.0, "1 N")}
 CONTROL_SETTLE = 1.0  # [s] after the controller switches on
 STARTUP = 0.5  # [s] the PID's start-up
 WINDOW = 0.5  # [s]
@@ -110,6 +117,9 @@ def load(path: str | Path, teeth_gear: int | None = None) -> BagData:
         if len(values) != n:
             raise InputFileError(f"bag {path}: {topic} has {len(values)} messages, "
                                  f"the encoder {n}")
+    signals["F_N_hat"] = ErrorSource(
+        "mesh_force_estimate", recorded_settings.rig_of(data, path) or RigParameters()
+    ).estimator.series(signals["y_g_ddot"], signals["y_p_ddot"])
     return BagData(time, encoder["position"][:, 1], encoder["velocity"][:, 1], signals, mesh,
                    steady, ripple, recorded_settings.teeth_gear(data, path, teeth_gear), rate,
                    recorded_settings.fxlms_of(data, path))
@@ -340,9 +350,8 @@ class Analysis:
         lines = [f"window {self.window[0]:.3f}-{self.window[1]:.3f} s, mesh frequency "
                  f"{self.mesh_frequency:.3f} Hz (order tracking by the encoder angle)",
                  "signal          unit      order 1       order 2       order 3"]
-        units = {label: unit for label, _, _, unit in SIGNALS}
         for label, amps in self.orders.items():
-            lines.append(f"{label:15s} {units[label]:8s} "
+            lines.append(f"{label:15s} {UNITS[label]:8s} "
                          + " ".join(f"{a:13.5e}" for a in amps))
         lines += [
             f"TE peak-to-peak          {self.transmission_error_pp * 1e6:.5f} um",

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gear_whine_ros.contract.error_signals import CONTROLLERS
+from gear_whine_ros.control.error_source import ErrorSource
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController
 from gear_whine_ros.control.pid import PidGains, PidSpeedController
 from gear_whine_ros.control.secondary_path import load_secondary_path
@@ -31,7 +32,6 @@ from gear_whine_ros.drive.emulated_cia402 import EmulatedCia402
 from gear_whine_ros.drive.emulated_odrive import EmulatedOdrive
 from gear_whine_ros.drive.odrive import OdriveFrames, OdriveSink, load_dbc, open_bus
 from gear_whine_ros.drive.ripple_guard import GuardConfig, RippleGuard
-from gear_whine_ros.offline.closed_loop import ERROR_COLUMNS
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.physics.plant import Plant
@@ -82,7 +82,7 @@ def run_can_loop(duration: float, controller: str = "B", control_start: float = 
     enable_tick = round(control_start / plant.period)
     ticks = max(1, round(duration / plant.period))
     out = {name: np.zeros(ticks) for name in ("theta", "error", "commanded", "applied")}
-    column = ERROR_COLUMNS[signal]
+    errors = ErrorSource(signal, params)
     now = [0.0]
     buses, drive_sink, drive = [], None, None
     if sink is not None:
@@ -113,7 +113,8 @@ def run_can_loop(duration: float, controller: str = "B", control_start: float = 
             row = plant.step_row(steady + applied)
             steady = pid.update(row[kn.O_VEL])
             fxlms.enabled = k + 1 >= enable_tick
-            y = fxlms.update(row[kn.O_POS + 1], row[kn.O_VEL + 1], row[column])
+            error = float(errors.of_rows(row[None, :])[0])
+            y = fxlms.update(row[kn.O_POS + 1], row[kn.O_VEL + 1], error)
             if drive_sink is None:
                 applied = y
             else:
@@ -126,7 +127,7 @@ def run_can_loop(duration: float, controller: str = "B", control_start: float = 
                 applied = drive.torque(now[0])
             if quantum > 0:
                 applied = quantum * round(applied / quantum)
-            out["theta"][k], out["error"][k] = row[kn.O_POS + 1], row[column]
+            out["theta"][k], out["error"][k] = row[kn.O_POS + 1], error
             out["commanded"][k], out["applied"][k] = y, applied
         sent = drive_sink.sent if drive_sink is not None else 0  # the run's, not the fade's
     finally:

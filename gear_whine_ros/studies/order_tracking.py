@@ -28,7 +28,7 @@ from gear_whine_ros.core.errors import InputFileError
 from gear_whine_ros.studies.analysis import (
     DB_REFERENCES,
     ORDERS,
-    SIGNALS,
+    UNITS,
     BagData,
     block_phasors,
     save_figure,
@@ -38,7 +38,6 @@ BLOCK_PERIODS = 10  # mesh periods per block: 50 ms at 200 Hz, the speed moves 1
 NON_STATIONARY = 0.05  # a relative speed range above this is a run-up or run-down
 BAND_HZ = 20.0  # [Hz] of mesh frequency per band of the attenuation table
 SHORT_OF_DB = 10.0  # bands below this are named
-UNITS = {label: unit for label, _, _, unit in SIGNALS}
 
 
 @dataclass(frozen=True)

@@ -1,10 +1,12 @@
-"""The paper's study, measured: identify the paths, run baseline, A, B, C, report.
+"""The paper's study, measured: identify the paths, run baseline, A, B, C (and D beyond
+the paper), report.
 
 `gear-whine reproduce --out DIR` writes
     DIR/secondary_paths/*.csv      identified tables (chirp, H1), with the dwell check
-    DIR/bags/{baseline,A,B,C}/     the four recorded runs (rosbag2, MCAP)
-    DIR/bags/blocks/{baseline,A,B,C}/   the same in block transport
-    DIR/figures/{A,B,C}/*.png      baseline vs controller, in the spirit of Figs. 6-10
+    DIR/bags/{baseline,A,B,C,D}/   the recorded runs (rosbag2, MCAP)
+    DIR/bags/blocks/{baseline,A,B,C,D}/   the same in block transport
+    DIR/bags/virtual_sensing/      D and B against the truth, ideal and realistic rig
+    DIR/figures/{A,B,C,D}/*.png    baseline vs controller, in the spirit of Figs. 6-10
     DIR/report.md                  one table, and finding by finding against the paper
 The study runs in samples transport: the paper's timing (a ripple sample per period).
 A second table compares it with block transport (the graph's real-time default: the
@@ -29,14 +31,14 @@ from gear_whine_ros.offline.identification import ChirpSettings, describe, ident
 from gear_whine_ros.offline.simulate import Control, simulate
 from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.rig.transport import Transport
-from gear_whine_ros.studies import analysis
+from gear_whine_ros.studies import analysis, virtual_sensing
 from gear_whine_ros.studies.robustness import OWN, WHINE, Robustness, load_preset, measure
 from gear_whine_ros.studies.robustness_report import cell
 from gear_whine_ros.studies.whatif import residual_envelope, settled
 
 DURATION = 2.5  # [s] per run
 CONTROL_START = 0.5  # [s]
-RUNS = ("baseline", "A", "B", "C")
+RUNS = ("baseline", "A", "B", "C", "D")  # D: the paper's future scope, virtual sensing
 STUDY = Transport("samples")  # the paper's timing
 BLOCKS = Transport()  # the graph's default, for the comparison
 
@@ -62,6 +64,7 @@ class Study:
     run_wall_times: dict[str, float]
     transports: TransportComparison | None = None
     beyond: Robustness | None = None  # the realistic rig (config/realistic.yaml)
+    virtual: dict[str, virtual_sensing.RigFigures] | None = None  # D against the truth
 
     def attenuation(self, run: str, label: str) -> np.ndarray:
         """Attenuation [dB] at orders 1-3 of a signal, baseline over controlled."""
@@ -141,8 +144,10 @@ def run_study(out: Path, params: RigParameters | None = None,
     log("beyond the paper: the realistic rig of config/realistic.yaml")
     preset = load_preset()
     beyond = measure({"cases": [preset]}, preset, params, log=lambda *_: None)
+    log("beyond the paper: controller D's mesh-force estimate against the truth")
+    virtual = virtual_sensing.measure(out / "bags" / "virtual_sensing", params, log)
     return Study(params, results, data, dwell_check, time.perf_counter() - start, walls,
-                 comparison, beyond)
+                 comparison, beyond, virtual)
 
 
 def _runs(params: RigParameters, paths: dict, duration: float, bags: Path,
@@ -229,8 +234,8 @@ def report(study: Study) -> str:
         "Attenuation [dB] at mesh orders 1 / 2 / 3 (positive = reduced), and changes "
         "against the baseline:",
         "",
-        "| | controller A | controller B | controller C |",
-        "|---|---|---|---|",
+        "| | controller A | controller B | controller C | controller D (beyond) |",
+        "|---|---|---|---|---|",
         "| error signal | " + " | ".join(f"`{CONTROLLERS[r]}`" for r in RUNS[1:]) + " |",
     ]
     for label, name in SIGNAL_NAMES.items():
@@ -279,6 +284,8 @@ def report(study: Study) -> str:
     lines += [f"{i}. {text}" for i, text in enumerate(findings(s), start=1)]
     if s.beyond is not None:
         lines += ["", *beyond_the_paper(s.beyond)]
+    if s.virtual is not None:
+        lines += ["", *virtual_sensing_section(s.virtual)]
     lines += ["", f"Wall time of the study: {s.wall_time:.1f} s."]
     return "\n".join(lines) + "\n"
 
@@ -304,6 +311,28 @@ def beyond_the_paper(rig: Robustness) -> list[str]:
         "60-140 dB become what the instrumentation can show. `gear-whine robustness` "
         "takes the non-idealities one by one, sweeps encoder resolution, accelerometer "
         "noise and the secondary path's phase error.",
+    ]
+
+
+def virtual_sensing_section(figures: dict) -> list[str]:
+    """Controller D: its estimate against /rig/mesh's truth, and F_N with D and B."""
+    return [
+        "## Beyond the paper: controller D, a virtual sensor of the mesh force",
+        "",
+        "D's error signal is the dynamic mesh force F_N estimated from the two bearing "
+        "accelerometers: each bearing's line-of-action equation (eqs. 6, 8) inverted, "
+        "the two averaged (`control/mesh_force_estimator.py`). The truth is /rig/mesh's "
+        "F_N through the accelerometers' sampling window. Block transport, 4 s runs over "
+        f"{virtual_sensing.WINDOW[0]:g}-{virtual_sensing.WINDOW[1]:g} s; estimate and vector "
+        "error in the uncontrolled run, attenuations against it, orders 1 / 2 / 3:",
+        "",
+        *virtual_sensing.table(figures),
+        "",
+        "D drives its own estimate down by far more than it drives F_N: what remains of "
+        "F_N is the estimate's own error (the vector error column), which no controller "
+        "on that estimate can remove. B, whose error is one bearing's acceleration, "
+        "leaves less of F_N here on the ideal rig; on the realistic rig the two "
+        "accelerometers' noise averages in D.",
     ]
 
 

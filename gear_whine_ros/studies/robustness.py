@@ -33,11 +33,11 @@ from pathlib import Path
 import numpy as np
 
 from gear_whine_ros.contract.error_signals import CONTROLLERS, own_label
+from gear_whine_ros.control.error_source import ErrorSource
 from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.secondary_path import SecondaryPath
 from gear_whine_ros.core.errors import InputFileError
 from gear_whine_ros.core.resources import config_dir
-from gear_whine_ros.offline.closed_loop import ERROR_COLUMNS
 from gear_whine_ros.offline.identification import ChirpSettings, identify
 from gear_whine_ros.offline.simulate import Control, simulate
 from gear_whine_ros.physics import kernel as kn
@@ -53,12 +53,12 @@ CONTROL_START = 0.5  # [s]
 WINDOW_START = 1.5  # [s] the attenuation's window: CONTROL_START + 1 s until the end
 SEGMENT_PERIODS = 20  # mesh periods per averaged segment (0.1 s, 10 Hz bins at 200 Hz)
 TRANSPORT = Transport()
-CONTROLLER_NAMES = tuple(CONTROLLERS)  # A, B, C
+CONTROLLER_NAMES = tuple(CONTROLLERS)  # A, B, C and D
 # The signals each controller is judged on: its own error, and the bearing's y_g''
 # (the whine a housing radiates).
 OWN = {controller: own_label(controller) for controller in CONTROLLERS}
 WHINE = "y_g_ddot"
-COLUMNS = {label: ERROR_COLUMNS[CONTROLLERS[c]] for c, label in OWN.items()}
+SIGNAL_OF = {label: CONTROLLERS[c] for c, label in OWN.items()}  # own label: error signal
 ENCODER_BITS = (10, 12, 14, 16, 18, 20, 22, 24)
 NOISE_DENSITIES = (1e-5, 1e-4, 1e-3, 1e-2, 1e-1)  # [m/s^2/sqrt(Hz)] bearing accelerometers
 ANGULAR_PER_LINEAR = 6.0  # [rad/s^2 per m/s^2] the preset's ratio (3e-3 / 5e-4)
@@ -210,18 +210,21 @@ def _task(job: tuple) -> tuple:
                       transport=TRANSPORT, **rig.hardware)
     window = result.time >= WINDOW_START
     theta = result.rows[window, kn.O_POS + 1]
-    levels = {label: analysis.order_levels(theta, result.rows[window, column],
-                                           params.teeth_gear, segment_periods=SEGMENT_PERIODS)
-              for label, column in COLUMNS.items()}
+    # Each controller's own error over the run (D's estimated from the bearings' rows).
+    errors = {label: ErrorSource(signal, params).of_rows(result.rows)
+              for label, signal in SIGNAL_OF.items()}
+    levels = {label: analysis.order_levels(theta, x[window], params.teeth_gear,
+                                           segment_periods=SEGMENT_PERIODS)
+              for label, x in errors.items()}
     diverged = bool(result.controller is not None and result.controller.diverged)
     kept = None
     if keep:
-        kept = {label: result.rows[window, column] for label, column in COLUMNS.items()}
+        kept = {label: x[window] for label, x in errors.items()}
         kept["theta"] = theta
-    # The whole run for the convergence times: a baseline's three error signals, a
-    # controlled run's own one.
+    # The whole run for the convergence times: a baseline's error signals, a controlled
+    # run's own one.
     labels = OWN.values() if controller is None else (OWN[controller],)
-    track = {label: result.rows[:, COLUMNS[label]] for label in labels}
+    track = {label: errors[label] for label in labels}
     track["theta"], track["time"] = result.rows[:, kn.O_POS + 1], result.time
     return (rig.name, controller or "baseline", levels, diverged, kept, track,
             time.perf_counter() - start)

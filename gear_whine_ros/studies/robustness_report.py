@@ -27,7 +27,7 @@ from gear_whine_ros.studies.robustness import (
 )
 
 REFERENCES = analysis.DB_REFERENCES
-UNITS = {label: unit for label, _, _, unit in analysis.SIGNALS}
+UNITS = analysis.UNITS
 NEEDED_DB = 20.0  # the encoder sweep's question: the resolution for this on every order
 
 

@@ -32,6 +32,8 @@ from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.contract.error_signals import CONTROLLERS, SIGNALS
 from gear_whine_ros.contract.topics import (
     ENCODER,
+    GEAR_BEARING_IMU,
+    PINION_BEARING_IMU,
     TORQUE_RIPPLE,
 )
 from gear_whine_ros.control.fxlms import S_DIVERGED, S_ENABLED, FxlmsConfig, FxlmsController
@@ -42,8 +44,12 @@ from gear_whine_ros.core.jit import kernel_jit
 from gear_whine_ros.rig.transport import Transport
 from gear_whine_ros.studies import analysis, recorded_settings
 
-# Where each error signal is recorded: topic, field (velocity: the gear's column), unit.
-ERROR_FIELDS = {name: (s.topic.name, s.field, s.unit) for name, s in SIGNALS.items()}
+# Where each error signal is recorded: (topic, field (velocity: the gear's column), unit).
+# A virtual one (D) is paired
+# by the first of its inputs' topic and estimated from both (read_recording).
+ERROR_FIELDS = {name: (s.topic.name if s.topic else GEAR_BEARING_IMU.name,
+                       s.field or "linear_acceleration.y", s.unit)
+                for name, s in SIGNALS.items()}
 CONVERGED_DB = -20.0  # an order has converged once its residual stays below this
 BLOCK_PERIODS = 2  # mesh periods per point of the residual envelope (10 ms at 200 Hz)
 DEFAULT_CONTROL_START = 0.5  # [s] in a bag without a ripple, as `gear-whine simulate`
@@ -141,6 +147,8 @@ def read_recording(bag: str | Path, error_signal: str | None = None,
         raise InputFileError(f"bag {bag}: {np.count_nonzero(uneven)} gap(s) between the paired "
                              "ticks; the FxLMS needs an evenly sampled series")
     values = src[field][ix, gear] if field == "velocity" else src[field][ix]
+    if SIGNALS[error_signal].virtual:
+        values = _mesh_force_estimate(data, bag, stamps, values)
     rec = Recording(stamps / 1e9, enc["position"][ie, gear], enc["velocity"][ie, gear],
                     np.asarray(values, dtype=float),
                     _ripple_on_ticks(data.get(TORQUE_RIPPLE.name), stamps, bag),
@@ -152,6 +160,28 @@ def read_recording(bag: str | Path, error_signal: str | None = None,
         if bad:
             raise InputFileError(f"bag {bag}: {bad} non-finite {name} sample(s)")
     return rec
+
+
+def _mesh_force_estimate(data: dict, bag: str | Path, stamps: np.ndarray,
+                         gear: np.ndarray) -> np.ndarray:
+    """D's error over the paired ticks: the estimate from both bearings' LOA acceleration,
+    with the bearing model the bag records (/rig/config; else the rig's defaults)."""
+    from gear_whine_ros.control.error_source import ErrorSource
+    from gear_whine_ros.physics.parameters import RigParameters
+
+    pinion = data.get(PINION_BEARING_IMU.name)
+    if pinion is None or len(pinion["time_ns"]) == 0:
+        raise InputFileError(f"bag {bag}: missing topic {PINION_BEARING_IMU.name} (needed "
+                             "for mesh_force_estimate)")
+    at = np.searchsorted(pinion["stamp_ns"], stamps)
+    if np.any(at >= len(pinion["stamp_ns"])) or np.any(pinion["stamp_ns"][
+            np.minimum(at, len(pinion["stamp_ns"]) - 1)] != stamps):
+        raise InputFileError(f"bag {bag}: {PINION_BEARING_IMU.name} misses some of the ticks")
+    rig = recorded_settings.rig_of(data, bag) or RigParameters()
+    estimator = ErrorSource("mesh_force_estimate", rig).estimator
+    assert estimator is not None
+    return estimator.series(np.asarray(gear, float),
+                            np.asarray(pinion["linear_acceleration.y"][at], float))
 
 
 def _ripple_on_ticks(topic: dict | None, stamps: np.ndarray, bag: object) -> np.ndarray:

@@ -53,7 +53,7 @@ REPO = Path(__file__).resolve().parents[2]
 DOMAIN_LOCKSTEP, DOMAIN_REALTIME, DOMAIN_KILL, DOMAIN_REPEAT = (ROS_DOMAINS.new() for _ in range(4))
 DOMAIN_NOISY, DOMAIN_NOISY_SAMPLES, DOMAIN_PROFILES = (ROS_DOMAINS.new() for _ in range(3))
 DOMAIN_SILENT_PID, DOMAIN_STALL = ROS_DOMAINS.new(), ROS_DOMAINS.new()
-DOMAIN_LOADED = ROS_DOMAINS.new()
+DOMAIN_LOADED, DOMAIN_D = ROS_DOMAINS.new(), ROS_DOMAINS.new()
 DURATION = 1.0  # [s] simulated: 0.5 s baseline, 0.5 s controller B
 TICKS = 10_000
 
@@ -132,6 +132,23 @@ def _largest_difference(graph_bag: Path, offline_bag: Path) -> float:
     for spec in CONFIG_TOPICS:  # the nodes' latched settings, as the offline runner's
         assert graph[spec.name]["texts"] == offline[spec.name]["texts"], spec.name
     return worst
+
+
+def test_controller_d_in_the_lockstep_graph_equals_the_offline_runner(tmp_path: Path) -> None:
+    """D's estimate is made in fxlms_node from the sensor block, as offline in the block
+    loop: the same samples, and the mesh force at the orders comes down."""
+    run = run_rig("D", DURATION, tmp_path / "d", domain_id=DOMAIN_D, echo=False)
+    signal_d = CONTROLLERS["D"]
+    control = Control(FxlmsConfig(error_signal=signal_d),
+                      load_secondary_path(secondary_path_file(signal_d, True)),
+                      start_time=0.5)
+    simulate(RigParameters(), DURATION, out=tmp_path / "offline", progress=False,
+             control=control)
+    assert _largest_difference(run.bag, tmp_path / "offline") <= 1e-9
+    d = analysis.load(run.bag)
+    before, after = (analysis.analyse(d, *w) for w in ((0.2, 0.5), (0.8, 1.0)))
+    fn = 20 * np.log10(before.normal_force_orders / after.normal_force_orders)
+    assert np.all(fn >= 20.0), fn
 
 
 def test_lockstep_graph_equals_the_offline_runner(lockstep_b, offline_b) -> None:

@@ -23,11 +23,12 @@ def study(tmp_path_factory: pytest.TempPathFactory):
 
 def test_study_writes_bags_tables_and_figures(study) -> None:
     s, out = study
-    assert sorted(p.name for p in (out / "bags").iterdir()) == sorted((*RUNS, "blocks"))
+    assert sorted(p.name for p in (out / "bags").iterdir()) == sorted(
+        (*RUNS, "blocks", "virtual_sensing"))
     assert sorted(p.name for p in (out / "bags" / "blocks").iterdir()) == sorted(RUNS)
-    assert len(list((out / "secondary_paths").glob("secondary_path_harmonic_*.csv"))) == 3
-    assert len(list((out / "secondary_paths").glob("*.csv"))) == 6
-    for run in ("A", "B", "C"):
+    assert len(list((out / "secondary_paths").glob("secondary_path_harmonic_*.csv"))) == 4
+    assert len(list((out / "secondary_paths").glob("*.csv"))) == 8
+    for run in ("A", "B", "C", "D"):
         assert (out / "figures" / run / "psd.png").stat().st_size > 10_000
     assert all(abs(db) < 1.0 and abs(deg) < 10.0 for _, _, db, deg in s.dwell_check)
 
@@ -66,7 +67,7 @@ def test_report_compares_the_transports(study) -> None:
     assert "## Samples against blocks transport" in text
     assert "{" not in text  # every placeholder filled
     c = s.transports
-    for run in ("A", "B", "C"):
+    for run in ("A", "B", "C", "D"):
         for transport in ("samples", "blocks"):
             # Both transports remove the own error's orders (beyond 40 dB: "removed",
             # the report's measure) and converge near the design's 2 / kappa ln 10 = 0.23 s.
@@ -87,3 +88,16 @@ def test_report_goes_beyond_the_paper_with_the_realistic_rig(study) -> None:
     assert "| B | `y_g_ddot` | >=" in text  # B's whine down to the accelerometers' floor
     att, _ = s.beyond.attenuation("preset", "B", "y_g_ddot")
     assert all(att >= 10.0)
+
+
+def test_report_has_controller_d_against_the_truth(study) -> None:
+    """D (virtual sensing): the estimate within 1 dB of /rig/mesh's F_N at orders 1-3, and
+    F_N >= 20 dB lower with D on the ideal rig, >= 10 dB on the realistic one."""
+    s, _ = study
+    text = report(s)
+    assert "## Beyond the paper: controller D, a virtual sensor of the mesh force" in text
+    for rig, least in (("ideal", 20.0), ("realistic", 10.0)):
+        f = s.virtual[rig]
+        assert np.all(np.abs(f.estimate_error_db) <= 1.0), (rig, f.estimate_error_db)
+        assert np.all(f.fn_attenuation["D"] >= least), (rig, f.fn_attenuation)
+    assert np.all(s.force_attenuation("D") >= 20.0)  # the study's own run, samples
