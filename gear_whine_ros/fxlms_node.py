@@ -140,6 +140,7 @@ class FxlmsNode(LifecycleNode):
         (Observer(warm) if observer else warm).update(0.0, 0.0, 0.0)
         warm.update_block(np.zeros(1), np.zeros(1), np.zeros(1), 1, 1)
         warm.harmonic_ripple(0.0)
+        ErrorSource(config.error_signal, rig).of_rows(np.zeros((1, len(SENSOR_COLUMNS) - 1)))
         if observer:
             Observer(warm).update_in_block(0.0, 0.0, 0.0, True)
         self.observer = Observer(self.controller) if observer else None
@@ -147,7 +148,7 @@ class FxlmsNode(LifecycleNode):
         self.weights_pub = self.create_publisher(Float64MultiArray, FXLMS_WEIGHTS.relative,
                                                  qos(FXLMS_WEIGHTS))
         self.config_pub = publish_config(self, FXLMS_CONFIG, fxlms_settings(
-            config, path.file, self.transport.control_block, self.control_start,
+            config, path.file, self.transport, self.control_start,
             rig.teeth_gear, rig.teeth_pinion,
             None if weight_map is None else weight_map.to_json()))
         # The recorder's weights: in the coefficients answering each block (the topic
@@ -230,7 +231,7 @@ class FxlmsNode(LifecycleNode):
         """Blocks: the coefficients after ticks first..last, in force from `time_s`, the
         gear's angle and speed there (the sink's phase reference)."""
         command = self.controller.harmonic_ripple(time_s)
-        self.sink.send_harmonic(command, float(angle), float(speed))
+        self.sink.send_harmonic(command, float(angle), self.controller.phase_speed(speed))
         self.ticks += last - first + 1
         self.publish_weights(first, last, command)
 
@@ -302,8 +303,8 @@ class FxlmsNode(LifecycleNode):
             self.report.publish(self.report_wire.encode(coefficient_rows(command)))
         if (weights_due(first, last, self.weights_every)
                 and self.weights_pub.get_subscription_count()):
-            self.weights_pub.publish(messages.labelled_array(self.controller.weight_fields(),
-                                                             self.controller.weights))
+            self.weights_pub.publish(messages.labelled_array(  # the map's included
+                self.controller.weight_fields(), self.controller.applied_weights()))
 
     def health(self) -> list[Health]:
         """/diagnostics: the controller's state since the last report, the drive's."""

@@ -91,7 +91,7 @@ def _graph(context):
 def generate_launch_description():
     return LaunchDescription([
         DeclareLaunchArgument("controller", default_value="B",
-                              description="none, A, B or C"),
+                              description="none, A, B, C or D"),
         DeclareLaunchArgument("duration", default_value="2.0",
                               description="simulated time [s], then the plant stops"),
         DeclareLaunchArgument("mode", default_value="lockstep",

@@ -141,19 +141,20 @@ def _parser() -> argparse.ArgumentParser:
                           "against speed")
     ana.add_argument("--step-size", type=positive_float, metavar="K",
                      help="the FxLMS's step size [1/s] of the controlled run (default: the "
-                          "bag's /fxlms/config): the tracking bound's time constant 2 / K")
+                          "bag's /fxlms/config): the tracking estimate's time constant 2 / K")
     ana.add_argument("--signal", choices=SIGNAL_CHOICES,
                      default="y_g_ddot",
                      help="the signal of the order-tracking table and figures")
 
-    rep = sub.add_parser("reproduce", help="the paper's study: identify, baseline, A, B, C",
-                         description="Identify the secondary paths, run baseline and "
-                                     "controllers A, B, C, write DIR/report.md and figures.")
+    rep = sub.add_parser("reproduce", help="the paper's study: identify, baseline, A, B, C "
+                         "(and D)", description="Identify the secondary paths, run baseline, "
+                         "the paper's controllers A, B, C and D (a virtual sensor of the "
+                         "mesh force), write DIR/report.md and figures.")
     rep.add_argument("--out", metavar="DIR", required=True, help="new or empty directory")
     rep.add_argument("--config", metavar="FILE")
 
     rob = sub.add_parser("robustness", help="what each non-ideality of a real rig costs "
-                         "A, B, C", description="Run A, B and C on the ideal rig, on each "
+                         "A, B, C, D", description="Run A, B, C and D on the ideal rig, on each "
                          "non-ideality of a preset alone and on the whole preset, sweep "
                          "encoder resolution, accelerometer noise and the secondary "
                          "path's phase error; write DIR/report.md and DIR/figures.")
@@ -428,8 +429,11 @@ def _simulate(args: argparse.Namespace) -> int:
     if result.controller is not None:
         c = result.controller
         print(f"FxLMS                   {c.config.error_signal}, orders "
-              f"{' '.join(map(str, c.config.harmonics))}, step {c.config.step_size:g} 1/s, "
-              f"on at {control.start_time:g} s"
+              f"{' '.join(map(str, c.config.harmonics))}, step {c.config.step_size:g} 1/s "
+              f"(bound {c.step_bound:.3g})"
+              + (f", {c.weight_map.source}, soft start over {c.config.map_settle:g} s"
+                 if c.weight_map is not None else "")
+              + f", on at {control.start_time:g} s"
               + (", DIVERGED: frozen and faded out" if c.diverged else ""))
         if c.invalid_samples:
             print(f"warning: {c.invalid_samples} invalid (NaN/inf) samples held", file=sys.stderr)
@@ -453,7 +457,7 @@ def _control(args: argparse.Namespace, params, transport):
                      args.leakage, args.output_limit, getattr(args, "weight_map", None))
     if args.controller == "none":
         if any(option is not None for option in fxlms_options):
-            raise GearWhineError("FxLMS options need --controller A, B or C")
+            raise GearWhineError("FxLMS options need --controller A, B, C or D")
         return None
     from gear_whine_ros.contract.error_signals import CONTROLLERS
     from gear_whine_ros.control.fxlms import FxlmsConfig
@@ -527,10 +531,14 @@ def _whatif(args: argparse.Namespace) -> int:
     from gear_whine_ros.studies.whatif import read_recording, what_if
     from gear_whine_ros.studies.whatif_report import figure, format_table
 
-    params, _ = _load(args.config, {})
     signal = args.error_signal or (CONTROLLERS[args.controller] if args.controller else None)
-    recording = read_recording(args.bag, signal, params.teeth_gear if args.config else None)
+    recording = read_recording(args.bag, signal, _configured_teeth(args.config))
     recorded = recording.fxlms or {}
+    if signal is not None:
+        pick("error_signal", signal, recorded.get("error_signal"))
+    if recorded.get("weight_map") is not None:
+        warnings.warn("the run's FxLMS had a weight map; the what-if predicts from the "
+                      "adapted weights alone, without it", stacklevel=1)
     # The recorded run's settings unless the command line gives others (then said).
     options = {name: pick(name, given, recorded.get(name), unit) for name, given, unit in (
         ("step_size", args.step_size, "1/s"), ("leakage", args.leakage, "1/s"),
@@ -539,10 +547,10 @@ def _whatif(args: argparse.Namespace) -> int:
     options = {k: (tuple(v) if k == "harmonics" else v) for k, v in options.items()
                if v is not None}
     config = FxlmsConfig(error_signal=recording.error_signal, **options)
-    if args.transport is None and args.block_size is None and "block_size" in recorded:
-        size = recorded["block_size"]
-        transport = (Transport(transport="samples") if size == 1
-                     else Transport(block_size=size))
+    if args.transport is None and args.block_size is None and "transport" in recorded:
+        kind = recorded["transport"]
+        transport = (Transport(transport=kind) if kind == "samples"
+                     else Transport(transport=kind, block_size=recorded["block_size"]))
     else:
         transport = _transport(args)
     table = args.secondary_path or str(secondary_path_file(recording.error_signal,
@@ -682,8 +690,8 @@ def _analyze(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from gear_whine_ros.studies import analysis, order_tracking
-    params, _ = _load(args.config, {})
-    data = analysis.load(args.bag, params.teeth_gear if args.config else None)
+    params, _ = _load(args.config, {})  # the rig's modes in the figures
+    data = analysis.load(args.bag, _configured_teeth(args.config))
     result = analysis.analyse(data, args.start, args.end)
     print(f"bag {args.bag}")
     print(result.table())
@@ -712,7 +720,7 @@ def _track_orders(args: argparse.Namespace, params, data) -> None:
     runs = {Path(args.bag).name: data}
     attenuation = None
     if args.baseline:
-        base = analysis.load(args.baseline, params.teeth_gear if args.config else None)
+        base = analysis.load(args.baseline, _configured_teeth(args.config))
         tracks[Path(args.baseline).name] = order_tracking.order_track(base)
         runs[Path(args.baseline).name] = base
         step = _recorded_step_size(args, data)
@@ -742,6 +750,8 @@ def _map(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if not (out.parent if str(out.parent) else Path(".")).is_dir():
         raise InputFileError(f"--out {out}: parent directory does not exist")
+    if out.is_dir():  # refused before the sweep, not after it
+        raise InputFileError(f"--out {out}: is a directory, give the map's file name")
     params, gains = _load(args.config, {})
     transport = _transport(args)
     signal = args.error_signal or CONTROLLERS[args.controller]
@@ -763,6 +773,20 @@ def _map(args: argparse.Namespace) -> int:
     return 0
 
 
+def _configured_teeth(config: str | None) -> int | None:
+    """teeth_gear as a parameter file sets it (any section), None where it does not: the
+    bag's /rig/config then holds."""
+    if config is None:
+        return None
+    sections = _sections(config)
+    given = [section["teeth_gear"] for section in sections.values()
+             if isinstance(section, dict) and "teeth_gear" in section]
+    if not given:
+        return None
+    params, _ = _load(config, {})
+    return params.teeth_gear
+
+
 def _recorded_step_size(args: argparse.Namespace, data) -> float:
     """The controlled run's step size: the option's, else the bag's, else the default."""
     from gear_whine_ros.control.fxlms import FxlmsConfig
@@ -772,7 +796,7 @@ def _recorded_step_size(args: argparse.Namespace, data) -> float:
     step = pick("step_size", args.step_size, recorded, "1/s")
     if step is None:
         step = FxlmsConfig().step_size
-        warnings.warn(f"bag {args.bag} records no /fxlms/config: the tracking bound assumes "
+        warnings.warn(f"bag {args.bag} records no /fxlms/config: the tracking estimate assumes "
                       f"the default step size {step:g} 1/s (--step-size)", stacklevel=1)
     return float(step)
 

@@ -52,29 +52,38 @@ CUSTOM_DATA = {RIG_CONFIG.name: "gear_whine_ros.rig_config",
 
 # key: (kind, unit, meaning). Kinds: int, float, str, list of int, or a JSON value.
 RIG_KEYS: dict[str, tuple[str, str, str]] = {
-    "teeth_gear": ("int", "-", "teeth of the driving gear z_g"),
-    "teeth_pinion": ("int", "-", "teeth of the driven pinion z_p"),
-    "sensor_rate": ("float", "Hz", "sensor and control rate"),
+    "teeth_gear": ("int > 0", "-", "teeth of the driving gear z_g"),
+    "teeth_pinion": ("int > 0", "-", "teeth of the driven pinion z_p"),
+    "sensor_rate": ("float > 0", "Hz", "sensor and control rate"),
     "mesh_frequency": ("float", "Hz", "the mesh frequency set point at the start"),
     "load_torque": ("float", "N m", "the load torque at the start"),
     "speed_profile": ("str", "-", "the speed profile as written ('' constant)"),
     "load_profile": ("str", "-", "the load profile as written ('' constant)"),
-    "mass_gear": ("float", "kg", "m_g: the mesh-force estimate's bearing model"),
-    "mass_pinion": ("float", "kg", "m_p"),
-    "bearing_stiffness_y": ("float", "N/m", "k_y, along the line of action"),
-    "bearing_damping_y": ("float", "N s/m", "c_y, along the line of action"),
+    "mass_gear": ("float > 0", "kg", "m_g: the mesh-force estimate's bearing model"),
+    "mass_pinion": ("float > 0", "kg", "m_p"),
+    "bearing_stiffness_y": ("float > 0", "N/m", "k_y, along the line of action"),
+    "bearing_damping_y": ("float >= 0", "N s/m", "c_y, along the line of action"),
 }
 FXLMS_KEYS: dict[str, tuple[str, str, str]] = {
     "error_signal": ("str", "-", "the error signal (contract/error_signals.py)"),
     "harmonics": ("ints", "-", "the mesh orders controlled"),
-    "step_size": ("float", "1/s", "kappa: per-order time constant 2 / kappa"),
-    "leakage": ("float", "1/s", "lambda, the weights' leakage"),
-    "output_limit": ("float", "N m", "the torque ripple's limit"),
+    "step_size": ("float > 0", "1/s", "kappa: per-order time constant 2 / kappa"),
+    "leakage": ("float >= 0", "1/s", "lambda, the weights' leakage"),
+    "output_limit": ("float > 0", "N m", "the torque ripple's limit"),
+    "divergence_factor": ("float > 0", "-", "unlimited output beyond this times the "
+                                            "limit: frozen"),
+    "ramp_time": ("float > 0", "s", "the fade after a freeze"),
+    "highpass_hz": ("float > 0", "Hz", "DC removal of a velocity error"),
+    "speed_filter_hz": ("float > 0", "Hz", "the low-pass of the speed the table is read at"),
+    "map_settle": ("float >= 0", "s", "the step size's soft start with a weight map"),
+    "path_gain_error": ("float > 0", "-", "the model's |S| against the table's"),
+    "path_phase_error": ("float", "deg", "the model's phase against the table's"),
     "secondary_path": ("str", "-", "the secondary-path table's file name"),
-    "block_size": ("int", "-", "samples per control block (1: samples transport)"),
-    "control_start": ("float", "s", "when the controller switches on"),
-    "teeth_gear": ("int", "-", "z_g of the reference's mesh phase z_g theta_g"),
-    "teeth_pinion": ("int", "-", "z_p"),
+    "transport": ("str", "-", "blocks or samples (transport.py)"),
+    "block_size": ("int > 0", "-", "samples per control block (1 with samples)"),
+    "control_start": ("float >= 0", "s", "when the controller switches on"),
+    "teeth_gear": ("int > 0", "-", "z_g of the reference's mesh phase z_g theta_g"),
+    "teeth_pinion": ("int > 0", "-", "z_p"),
     "weight_map": ("json", "-", "the weight map read (control/weight_map.py: its "
                                 "columns and rows), null without one"),
 }
@@ -116,20 +125,24 @@ def check(topic: str, settings: object, source: str) -> dict:
 
 
 _KIND_NAMES = {"int": "an integer", "float": "a finite number", "str": "a string",
-               "ints": "a list of integers", "json": "a JSON value"}
+               "ints": "a list of integers", "json": "a JSON value",
+               "int > 0": "an integer > 0", "float > 0": "a finite number > 0",
+               "float >= 0": "a finite number >= 0"}
 
 
 def _of_kind(value: object, kind: str) -> bool:
-    if kind == "int":
-        return isinstance(value, int) and not isinstance(value, bool)
-    if kind == "float":
-        return (isinstance(value, int | float) and not isinstance(value, bool)
-                and math.isfinite(value))
-    if kind == "str":
-        return isinstance(value, str)
-    if kind == "ints":
-        return isinstance(value, list) and all(_of_kind(v, "int") for v in value)
-    return True
+    base, _, bound = kind.partition(" ")  # "float >= 0": the kind, then its bound
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    checks = {
+        "int": isinstance(value, int) and not isinstance(value, bool),
+        "float": number and math.isfinite(value),
+        "str": isinstance(value, str),
+        "ints": isinstance(value, list) and all(_of_kind(v, "int") for v in value),
+        "json": True,
+    }
+    if not checks[base]:
+        return False
+    return {"": True, "> 0": number and value > 0, ">= 0": number and value >= 0}[bound]
 
 
 def rig_settings(params: object) -> dict:
@@ -145,15 +158,16 @@ def rig_settings(params: object) -> dict:
             "bearing_damping_y": float(params.bearing_damping_y)}
 
 
-def fxlms_settings(config: object, secondary_path: str, block_size: int,
+def fxlms_settings(config: object, secondary_path: str, transport: object,
                    control_start: float, teeth_gear: int, teeth_pinion: int,
                    weight_map: object = None) -> dict:
-    """/fxlms/config of an FxLMS (control.fxlms.FxlmsConfig) and its setup; weight_map:
-    the map's JSON value (control.weight_map.WeightMap.to_json) or None."""
-    return {"error_signal": config.error_signal, "harmonics": [int(h) for h in config.harmonics],
-            "step_size": float(config.step_size), "leakage": float(config.leakage),
-            "output_limit": float(config.output_limit), "secondary_path": secondary_path,
-            "block_size": int(block_size), "control_start": float(control_start),
+    """/fxlms/config of an FxLMS (control.fxlms.FxlmsConfig: every field) and its setup
+    (transport: rig.transport.Transport); weight_map: the map's JSON value
+    (control.weight_map.WeightMap.to_json) or None."""
+    fields = {name: getattr(config, name) for name in FXLMS_KEYS if hasattr(config, name)}
+    return {**fields, "harmonics": [int(h) for h in config.harmonics],
+            "secondary_path": secondary_path, "transport": str(transport.transport),
+            "block_size": int(transport.control_block), "control_start": float(control_start),
             "teeth_gear": int(teeth_gear), "teeth_pinion": int(teeth_pinion),
             "weight_map": weight_map}
 

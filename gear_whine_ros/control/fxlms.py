@@ -29,6 +29,11 @@ tau = 2 / kappa [s] whatever the path's gain. Two limits, checked at start
   ratio is below 1: for the velocity error 32 1/s, where the rig was measured stable at
   20 and in a limit cycle at 40; accelerations keep f_mesh / 2.
 
+Weight map (control.weight_map). With one, the ripple is made of the adapted weights
+plus the map's at the current speed (`map_frequency`: the filtered speed with its lag
+put back), and the adaptation only trims what the map leaves; its step size rises from 0
+over `map_settle` after switch-on. Without one, w is all of it.
+
 Safety. The output is limited to +-output_limit. If the unlimited output exceeds
 divergence_factor times the limit, the output sits at the limit for more than a fifth
 of the time (a running average over 50 ms), or a weight is not finite, the weights
@@ -193,6 +198,12 @@ def _map_place(mf: np.ndarray, f: float) -> tuple[int, float]:
 
 
 @kernel_jit
+def _map_weight(mw: np.ndarray, lo: int, u: float, i: int) -> float:
+    """Weight i of the map between row lo and the next, at the fraction u."""
+    return mw[lo, i] + u * (mw[lo + 1, i] - mw[lo, i])
+
+
+@kernel_jit
 def map_frequency(c: np.ndarray, s: np.ndarray) -> float:
     """The mesh frequency [Hz] the weight map is read at: the filtered speed plus its lag.
 
@@ -209,14 +220,14 @@ def map_frequency(c: np.ndarray, s: np.ndarray) -> float:
 def applied_weights(c: np.ndarray, mf: np.ndarray, mw: np.ndarray, w: np.ndarray,
                     s: np.ndarray, out: np.ndarray) -> None:
     """out = the weights the ripple is made of: the adapted w plus the weight map's at
-    the filtered speed (w alone without a map: mf with fewer than 2 rows)."""
+    map_frequency (w alone without a map: mf with fewer than 2 rows)."""
     for i in range(w.shape[0]):
         out[i] = w[i]
-    if mf.shape[0] < 2:
+    if mf.shape[0] < 2 or s[S_ENABLED] < 0.5:  # off, the ripple is zero: no map in it
         return
     lo, u = _map_place(mf, map_frequency(c, s))
     for i in range(w.shape[0]):
-        out[i] += mw[lo, i] + u * (mw[lo + 1, i] - mw[lo, i])
+        out[i] += _map_weight(mw, lo, u, i)
 
 
 @kernel_jit
@@ -237,6 +248,7 @@ def fxlms_update(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.n
     s[S_HOLD_RAMP] = 1.0
     if s[S_ENABLED] < 0.5:
         s[S_LAST] = 0.0
+        s[S_ON_FOR] = 0.0  # the soft start begins again at the next switch-on
         return 0.0
     e = error
     if c[C_HIGHPASS] > 0.0:  # first-order DC removal (a velocity carries the speed)
@@ -256,9 +268,10 @@ def fxlms_update(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.n
     s[S_ACCEL] += c[C_SPEED_LP] * (step / dt - s[S_ACCEL])  # its rate, low-passed again
     f_mesh = c[C_TEETH] * s[S_SPEED] / (2.0 * math.pi)
     frozen = s[S_FROZEN] > 0.5
-    s[S_ON_FOR] += dt
     adapt = c[C_ADAPT] > 0.5 and not frozen
-    soft = 1.0  # the step size's share: a raised cosine over C_SETTLE from switch-on
+    if adapt:  # the time adapted since switch-on (a drive may hold the adaptation first)
+        s[S_ON_FOR] += dt
+    soft = 1.0  # the step size's share: a raised cosine over C_SETTLE
     if s[S_ON_FOR] < c[C_SETTLE]:
         soft = 0.5 - 0.5 * math.cos(math.pi * s[S_ON_FOR] / c[C_SETTLE])
     decay = 1.0 - c[C_LEAK] * dt
@@ -276,8 +289,8 @@ def fxlms_update(c: np.ndarray, harmonics: np.ndarray, tf: np.ndarray, tre: np.n
             w[2 * i + 1] = decay * w[2 * i + 1] - k * e * (sr * sn + si * cs)
         wc, ws = w[2 * i], w[2 * i + 1]
         if mapped:  # the map's weights at this speed, the adapted ones trimming them
-            wc += mw[lo, 2 * i] + u * (mw[lo + 1, 2 * i] - mw[lo, 2 * i])
-            ws += mw[lo, 2 * i + 1] + u * (mw[lo + 1, 2 * i + 1] - mw[lo, 2 * i + 1])
+            wc += _map_weight(mw, lo, u, 2 * i)
+            ws += _map_weight(mw, lo, u, 2 * i + 1)
         y += wc * cs + ws * sn
     limit = c[C_LIMIT]
     at_limit = 1.0 if abs(y) >= limit else 0.0
@@ -368,6 +381,7 @@ class FxlmsController:
                 f"range (0, {bound:.3g}] 1/s for {config.error_signal} at {at} Hz "
                 "(see control/fxlms.py: averaging and out-of-band loop gain)"
             )
+        self.step_bound = bound  # [1/s] step_size_bound over the speed range
         self.config = config
         self.path = path
         highpass = 0.0
@@ -438,6 +452,18 @@ class FxlmsController:
     @property
     def output(self) -> float:
         return float(self.status[S_LAST])
+
+    def phase_speed(self, sampled: float) -> float:
+        """The gear's speed [rad/s] to extrapolate the reference's phase with between
+        samples (a drive synthesising the ripple over a block): the low-passed speed with
+        its lag put back (map_frequency's), not the sample, whose torsional wobble at the
+        mesh orders would make each block's phase error a sawtooth at the block rate, and
+        the ripple lines at the orders +- the block rate. `sampled` until it is known."""
+        s, c = self.status, self.coefficients
+        if s[S_SPEED] == 0.0:
+            return float(sampled)
+        a = c[C_SPEED_LP]
+        return float(s[S_SPEED] + c[C_DT] * (1.0 - a) / a * s[S_ACCEL])
 
     def applied_weights(self) -> np.ndarray:
         """The weights the ripple is made of now: the adapted ones plus the map's."""

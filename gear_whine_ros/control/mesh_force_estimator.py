@@ -39,8 +39,8 @@ CORNER_HZ = 2.0  # [Hz] of the high-pass and the leaky integrators
 # Coefficients.
 E_MG, E_MP, E_C, E_K, E_DT, E_HP, E_LEAK = range(7)
 N_ECOEF = 7
-# State per bearing (gear at 0, pinion at 5): a_prev, hp, v, x, v_prev.
-N_ESTATE = 10
+# State per bearing (gear at 0, pinion at 4): the last a, high-passed a, v and x.
+N_ESTATE = 8
 
 
 @kernel_jit
@@ -62,7 +62,7 @@ def estimate_sample(c: np.ndarray, s: np.ndarray, a_gear: float, a_pinion: float
     non-finite sample gives NaN (the FxLMS holds on it) and leaves the state as it was."""
     if not (math.isfinite(a_gear) and math.isfinite(a_pinion)):
         return math.nan
-    pinion = _bearing(c, s, 5, a_pinion, c[E_MP])
+    pinion = _bearing(c, s, 4, a_pinion, c[E_MP])
     gear = _bearing(c, s, 0, a_gear, c[E_MG])
     return 0.5 * (pinion - gear)
 

@@ -1,7 +1,7 @@
 """A learned weight map: the FxLMS's converged weights per mesh frequency (no ROS).
 
-In a run-up the disturbance's order phasors turn with the speed faster than an adaptive
-filter of time constant tau follows (docs/studies.md, the tracking bound). The weights
+In a run-up the disturbance's order phasors turn with the speed, and an adaptive filter
+of time constant tau lags them (docs/studies.md, run-ups). The weights
 that cancel them, though, are a function of the speed (and the load), the same in every
 run. The map holds them, learned once over a slow sweep (studies.map_learning); the FxLMS
 adds the map's weights at its filtered speed to its adapted ones (control.fxlms,
@@ -101,7 +101,11 @@ class WeightMap:
                  ",".join([FREQUENCY_COLUMN, *weight_columns(self.orders)])]
         lines += [",".join(f"{v:.12g}" for v in (f, *row))
                   for f, row in zip(self.frequency, self.weights, strict=True)]
-        path.write_text("\n".join(lines) + "\n")
+        try:
+            path.write_text("\n".join(lines) + "\n")
+        except OSError as exc:
+            raise InputFileError(f"cannot write the weight map {path}: "
+                                 f"{exc.strerror or exc}") from None
         return path
 
 

@@ -53,12 +53,14 @@ def run_loop(y: np.ndarray, daq: np.ndarray, steps: int, h: float, p: np.ndarray
              ripple: np.ndarray, weights: np.ndarray, sensors_on: bool, sen_c: np.ndarray,
              sen_s: np.ndarray, noise: np.ndarray, mc: np.ndarray, ms: np.ndarray,
              drive: np.ndarray, load: np.ndarray, setpoint: np.ndarray,
-             feedforward: np.ndarray, est_c: np.ndarray, est_s: np.ndarray) -> int:
+             feedforward: np.ndarray, est_c: np.ndarray, est_s: np.ndarray,
+             est_in: np.ndarray) -> int:
     """len(rows) ticks of plant + PID + FxLMS (see the module docstring for the timing);
     with `sensors_on` each row goes through the sensors (physics.sensors) first; load[k]
     is M_L over tick k's period, setpoint[k] the PID's set point at its end and
     feedforward[k] its feed-forward for the next period. error_col < 0: the error is the
-    mesh-force estimate (control.mesh_force_estimator, est_c and est_s) from y_g'', y_p''."""
+    mesh-force estimate (control.mesh_force_estimator, est_c and est_s) from the row's
+    columns est_in (the virtual signal's inputs: y_g'', y_p'')."""
     taken = 0
     for k in range(rows.shape[0]):
         command = pid_s[S_OUTPUT] + hold[0]
@@ -75,7 +77,7 @@ def run_loop(y: np.ndarray, daq: np.ndarray, steps: int, h: float, p: np.ndarray
         if error_col >= 0:
             error = row[error_col]
         else:
-            error = estimate_sample(est_c, est_s, row[kn.O_ACC + 1], row[kn.O_ACC + 3])
+            error = estimate_sample(est_c, est_s, row[est_in[0]], row[est_in[1]])
         y_k = fxlms_update(fx_c, fx_h, tf, tre, tim, mf, mw, fx_w, fx_s, row[kn.O_POS + 1],
                            row[kn.O_VEL + 1], error) + extra[k]
         ripple[k] = y_k
@@ -103,6 +105,8 @@ class ClosedLoop:
         self.enable_tick = enable_tick if fxlms is not None else 2**62
         self.hold = np.zeros(1)
         source = ErrorSource(fxlms.config.error_signal, plant.params) if fxlms else None
+        virtual = source is not None and source.signal.virtual
+        self.estimator_inputs = np.array(source.signal.inputs if virtual else (0, 0), np.int64)
         self.estimator = (source.estimator if source is not None and source.estimator
                           is not None else MeshForceEstimator(1.0, 1.0, 0.0, 1.0, plant.period))
 
@@ -138,7 +142,7 @@ class ClosedLoop:
             self.error_column, self.enable_tick, pl.ticks, self.hold, extra, rows, steady,
             ripple, weights, on, sensors.coefficients, sensors.state, noise, pl.motor_c,
             pl.motor_s, drive, load, setpoint, feedforward, self.estimator.coefficients,
-            self.estimator.state,
+            self.estimator.state, self.estimator_inputs,
         )
         pl.ticks += n
         if n:

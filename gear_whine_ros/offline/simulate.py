@@ -283,7 +283,7 @@ def _write_settings(writer: RigBagWriter, params: RigParameters, control: Contro
     writer.write_config(rig, run_config.encode(rig, run_config.rig_settings(params)), at)
     if control is not None:
         settings = run_config.fxlms_settings(
-            control.config, control.secondary_path.file, transport.control_block,
+            control.config, control.secondary_path.file, transport,
             control.start_time, params.teeth_gear, params.teeth_pinion,
             None if control.weight_map is None else control.weight_map.to_json())
         writer.write_config(fxlms, run_config.encode(fxlms, settings), at)

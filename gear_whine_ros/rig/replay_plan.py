@@ -6,6 +6,9 @@ after the start, t_first being the first message's time after the start offset.
 stops S seconds of bag time later, `--topics` keeps only the named topics and
 `--remap OLD:=NEW` publishes a bag topic under another name. `/clock` carries the
 bag time of the playback position (for `use_sim_time` nodes), at `clock_rate` Hz.
+Unlike `ros2 bag play`, the run's settings (/rig/config, /fxlms/config: latched) are
+left out unless `--topics` names them: the replaying graph's own nodes publish theirs,
+and a second latched publisher would leave a recorder two settings of one topic.
 """
 
 from __future__ import annotations
@@ -17,7 +20,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from gear_whine_ros.bag.bag_reader import Bag
+from gear_whine_ros.contract.run_config import CONFIG_TOPICS
 from gear_whine_ros.core.errors import ParameterError
+
+SETTINGS_TOPICS = frozenset(t.name for t in CONFIG_TOPICS)
 
 _TOPIC = re.compile(r"^/?[A-Za-z_~{][A-Za-z0-9_/{}~]*$")
 
@@ -90,7 +96,7 @@ def plan(bag: Bag, options: ReplayOptions) -> ReplayPlan:
     not_there = sorted(set(remap) - set(bag.topics))
     if not_there:
         raise ParameterError(f"remap of {', '.join(not_there)}: not a topic of the bag")
-    chosen = list(options.topics or bag.topics)
+    chosen = list(options.topics or [t for t in bag.topics if t not in SETTINGS_TOPICS])
     keep = np.isin(bag.topic_of, [bag.topic_names.index(t) for t in chosen])
     if len(bag.time_ns):
         start = int(bag.time_ns[0]) + round(options.start_offset * 1e9)

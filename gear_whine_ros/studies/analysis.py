@@ -26,7 +26,6 @@ from gear_whine_ros.bag.rig_bag_reader import read_rig_bag
 from gear_whine_ros.contract.topics import TOPICS_BY_NAME
 from gear_whine_ros.control.error_source import ErrorSource
 from gear_whine_ros.core.errors import InputFileError
-from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.studies import recorded_settings
 
 # The signals of the paper's Figs. 7-10, by topic and field: (label, topic, field, unit).
@@ -118,7 +117,7 @@ def load(path: str | Path, teeth_gear: int | None = None) -> BagData:
             raise InputFileError(f"bag {path}: {topic} has {len(values)} messages, "
                                  f"the encoder {n}")
     signals["F_N_hat"] = ErrorSource(
-        "mesh_force_estimate", recorded_settings.rig_of(data, path) or RigParameters()
+        "mesh_force_estimate", recorded_settings.bearing_model(data, path, rate)
     ).estimator.series(signals["y_g_ddot"], signals["y_p_ddot"])
     return BagData(time, encoder["position"][:, 1], encoder["velocity"][:, 1], signals, mesh,
                    steady, ripple, recorded_settings.teeth_gear(data, path, teeth_gear), rate,

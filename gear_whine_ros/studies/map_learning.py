@@ -14,7 +14,8 @@ converged: at every order the residual |E| at least `converged_db` below the
 controller's own contribution |S W|. The step then corrects a residual, so a table
 error of x % errs the entry by at most x % of that residual (-30 dB at 10 dB and
 10 %). The entries of a bin of `bin_width` Hz are averaged; a bin without a converged
-block is left out and the map is linear across it.
+block is left out and the map is linear across it; the first and last bins' weights are
+held out to the sweep's ends.
 """
 
 from __future__ import annotations
@@ -26,10 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gear_whine_ros.control.error_source import ErrorSource
 from gear_whine_ros.control.pid import PidGains
 from gear_whine_ros.control.weight_map import WeightMap
 from gear_whine_ros.core.errors import ParameterError
-from gear_whine_ros.offline.closed_loop import ERROR_COLUMNS
 from gear_whine_ros.offline.simulate import Control, simulate
 from gear_whine_ros.physics import kernel as kn
 from gear_whine_ros.physics.inverter import InverterParameters
@@ -88,9 +89,9 @@ def learn_map(params: RigParameters, control: Control, low: float, high: float,
     orders = tuple(int(h) for h in fx.harmonics)
     teeth = params.teeth_gear
     theta = result.rows[:, kn.O_POS + 1]
-    whole, block, count, (error,) = block_phasors(
-        theta, teeth, [result.rows[:, ERROR_COLUMNS[fx.config.error_signal]]], orders,
-        BLOCK_PERIODS)
+    errors = ErrorSource(fx.config.error_signal, run).of_rows(result.rows)
+    whole, block, count, (error,) = block_phasors(theta, teeth, [errors], orders,
+                                                  BLOCK_PERIODS)
     time = np.bincount(block, result.time[whole]) / count
     speed = np.bincount(block, result.rows[whole, kn.O_VEL + 1]) / count
     mesh = teeth * speed / (2 * math.pi)
@@ -113,11 +114,19 @@ def learn_map(params: RigParameters, control: Control, low: float, high: float,
             mean = best[take].mean(axis=0)
             freqs.append(float(np.mean(mesh[take])))
             rows.append(np.column_stack([mean.real, -mean.imag]).ravel())
+    kept = len(rows)
+    if len(rows) >= 2:  # held out to the sweep's ends, which the bins' means fall inside
+        if freqs[0] > low:
+            freqs.insert(0, float(low))
+            rows.insert(0, rows[0])
+        if freqs[-1] < high:
+            freqs.append(float(high))
+            rows.append(rows[-1])
     if len(rows) < 2:
         raise ParameterError(
-            f"map learn: only {len(rows)} of {len(edges) - 1} bins converged within "
+            f"map learn: only {kept} of {len(edges) - 1} bins converged within "
             f"{converged_db:g} dB; sweep slower (--rate) or lower --converged-db")
     weight_map = WeightMap(fx.config.error_signal, orders, np.array(freqs), np.array(rows),
                            float(params.load_torque), source="learned")
-    return LearnedMap(weight_map, len(edges) - 1, len(rows), len(time),
+    return LearnedMap(weight_map, len(edges) - 1, kept, len(time),
                       int(np.count_nonzero(converged)), result.duration, result.wall_time)

@@ -11,9 +11,10 @@ placed at its mean time and mean mesh frequency. That gives:
   line meets a mode's;
 * for a controlled run and its uncontrolled twin (the same profiles), the attenuation
   of each order against speed, per band of mesh frequency and over the whole sweep
-  (power-averaged: the ratio of the mean squared amplitudes), beside the bound a
-  canceller of the FxLMS's time constant can reach while the disturbance moves
-  (tracking_bound): where the two meet, convergence against the sweep rate limits it.
+  (power-averaged: the ratio of the mean squared amplitudes), beside an estimate of what
+  a first-order canceller of the FxLMS's time constant reaches while the disturbance
+  moves (tracking_estimate; the FxLMS measures 5-8 dB above it in a 20 Hz/s run-up, so
+  it is the tracking error's scale, not a bound).
 """
 
 from __future__ import annotations
@@ -93,14 +94,15 @@ class SpeedAttenuation:
     sweep: np.ndarray  # (orders,) [dB] over every block after `skip`
     skip: float  # [s]
     blocks: int
-    tracking: np.ndarray | None = None  # (bands, orders) [dB] tracking_bound's, if given
+    tracking: np.ndarray | None = None  # (bands, orders) [dB] tracking_estimate's, if given
     time_constant: float | None = None  # [s] of the adaptation it assumes
 
 
-def tracking_bound(baseline: OrderTrack, label: str, time_constant: float,
+def tracking_estimate(baseline: OrderTrack, label: str, time_constant: float,
                    times: np.ndarray) -> np.ndarray:
-    """The attenuation [dB] an adaptive canceller of `time_constant` [s] can reach while
-    the disturbance moves, at each block: a first-order tracking loop lags a phasor D(t)
+    """The attenuation [dB] a first-order canceller of `time_constant` [s] reaches while
+    the disturbance moves, at each block (an estimate: docs/studies.md, run-ups): a
+    first-order tracking loop lags a phasor D(t)
     by tau dD/dt, so its residual is tau |dD/dt| / |D|, and the attenuation
     -20 log10(tau |dD/dt| / |D|) (from the uncontrolled twin's phasors; capped at 60 dB
     where D barely moves). For the FxLMS tau = 2 / kappa (control/fxlms.py)."""
@@ -117,7 +119,7 @@ def attenuation_vs_speed(controlled: OrderTrack, baseline: OrderTrack, label: st
     """Per band of mesh frequency and over the sweep after `skip` s: 10 log10 of the
     baseline's mean |D_h|^2 over the controlled run's mean |E_h|^2. The blocks are
     paired by index (the twin runs follow the same profiles, block for block). With a
-    time constant, each band's tracking_bound too (the median over its blocks)."""
+    time constant, each band's tracking_estimate too (the median over its blocks)."""
     n = min(len(controlled.time), len(baseline.time))
     if n == 0:
         raise InputFileError("no whole blocks to compare")
@@ -132,7 +134,7 @@ def attenuation_vs_speed(controlled: OrderTrack, baseline: OrderTrack, label: st
     f = baseline.mesh_frequency[:n][keep]
     edges = np.arange(math.floor(f.min() / band) * band, f.max() + band, band)
     bound = (None if time_constant is None else
-             tracking_bound(baseline, label, time_constant, baseline.time[:n][keep]))
+             tracking_estimate(baseline, label, time_constant, baseline.time[:n][keep]))
     rows, lows, bounds = [], [], []
     for lo in edges[:-1]:
         m = (f >= lo) & (f < lo + band)
@@ -152,7 +154,7 @@ def table(att: SpeedAttenuation) -> str:
     lines = [f"attenuation of {att.label} against the uncontrolled twin, by mesh frequency "
              f"(power-averaged, blocks of {BLOCK_PERIODS} mesh periods after {att.skip:g} s):",
              "mesh band [Hz]   order 1   order 2   order 3"
-             + (f"   tracking bound at tau {att.time_constant:g} s, orders 1 / 2 / 3"
+             + (f"   tracking estimate at tau {att.time_constant:g} s, orders 1 / 2 / 3"
                 if att.tracking is not None else "")]
     for i, (lo, row) in enumerate(zip(att.bands, att.by_band, strict=True)):
         short = [str(h) for h, a in zip(ORDERS, row, strict=True) if a < SHORT_OF_DB]

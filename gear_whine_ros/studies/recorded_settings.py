@@ -20,6 +20,14 @@ def fxlms_of(data: dict, bag: str | Path) -> dict | None:
     return run_config.recorded(data, run_config.FXLMS_CONFIG.name, f"bag {bag}")
 
 
+def bearing_model(data: dict, bag: str | Path, rate: float) -> dict:
+    """The rig settings the mesh-force estimate needs (bearing masses, stiffness,
+    damping, sensor rate): the bag's, else the rig parameters' defaults at the bag's
+    measured rate `rate` [Hz] (teeth_gear warns of the missing settings)."""
+    return rig_of(data, bag) or {**run_config.rig_settings(RigParameters()),
+                                 "sensor_rate": float(rate)}
+
+
 def teeth_gear(data: dict, bag: str | Path, given: int | None) -> int:
     """z_g of a bag's run: `given` (a parameter file's) over the recorded one; a bag that
     records none falls back to the rig parameters' default, with a warning."""

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gear_whine_ros.contract.error_signals import CONTROLLERS, own_label
+from gear_whine_ros.contract.error_signals import CONTROLLERS, PAPER_CONTROLLERS, own_label
 from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.core.errors import InputFileError
 from gear_whine_ros.offline.identification import ChirpSettings, describe, identify, sine_dwell
@@ -152,7 +152,7 @@ def run_study(out: Path, params: RigParameters | None = None,
 
 def _runs(params: RigParameters, paths: dict, duration: float, bags: Path,
           transport: Transport, log) -> tuple[dict[str, analysis.BagData], dict[str, float]]:
-    """Baseline, A, B and C recorded under `bags`, loaded; and their wall times."""
+    """Baseline, A, B, C and D recorded under `bags`, loaded; and their wall times."""
     data, walls = {}, {}
     bags.mkdir(exist_ok=True)
     for run in RUNS:
@@ -278,9 +278,9 @@ def report(study: Study) -> str:
     lines += [f"| `{sig}` | " + " | ".join(cells) + " |" for sig, cells in by_signal.items()]
     if s.transports is not None:
         lines += ["", *transport_table(s.transports, s.results["baseline"].window)]
-    lines += ["", "Figures: `figures/A|B|C/psd.png` (PSDs, Figs. 7-9 a-d and 10 a/c/e) and "
-              "`figures/A|B|C/time.png` (TE, F_N, torque ripple with K_m, friction loss; "
-              "Figs. 6, 7-9 e-f, 10 b/d/f).", "", "## Against the paper's findings", ""]
+    lines += ["", "Figures: `figures/A|B|C|D/psd.png` (PSDs, Figs. 7-9 a-d and 10 a/c/e) "
+              "and `figures/A|B|C|D/time.png` (TE, F_N, torque ripple with K_m, friction "
+              "loss; Figs. 6, 7-9 e-f, 10 b/d/f).", "", "## Against the paper's findings", ""]
     lines += [f"{i}. {text}" for i, text in enumerate(findings(s), start=1)]
     if s.beyond is not None:
         lines += ["", *beyond_the_paper(s.beyond)]
@@ -376,12 +376,13 @@ def findings(s: Study) -> list[str]:
     a_loa = np.concatenate([s.attenuation("A", "y_g_ddot"), s.attenuation("A", "y_p_ddot")])
     b_loa = np.concatenate([s.attenuation("B", "y_g_ddot"), s.attenuation("B", "y_p_ddot")])
     c_loa = np.concatenate([s.attenuation("C", "y_g_ddot"), s.attenuation("C", "y_p_ddot")])
-    ploa = np.concatenate([s.attenuation(r, f"x_{k}_ddot") for r in RUNS[1:] for k in "gp"])
-    te = {r: s.change(r, "transmission_error_pp") for r in RUNS[1:]}
+    ploa = np.concatenate([s.attenuation(r, f"x_{k}_ddot") for r in PAPER_CONTROLLERS
+                           for k in "gp"])
+    te = {r: s.change(r, "transmission_error_pp") for r in PAPER_CONTROLLERS}
     fn_rms = s.change("B", "normal_force_std")
     fn_orders = s.force_attenuation("B")
-    loss = {r: s.change(r, "friction_loss_mean") for r in RUNS[1:]}
-    corr_km = {r: s.results[r].ripple_km_correlation for r in RUNS[1:]}
+    loss = {r: s.change(r, "friction_loss_mean") for r in PAPER_CONTROLLERS}
+    corr_km = {r: s.results[r].ripple_km_correlation for r in PAPER_CONTROLLERS}
     corr_fn_a = s.results["A"].ripple_fn_correlation
     corr_bc = s.ripple_correlation("B", "C")
     out = []

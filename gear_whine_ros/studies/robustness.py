@@ -1,4 +1,4 @@
-"""What a real rig's non-idealities cost controllers A, B and C, measured (no ROS).
+"""What a real rig's non-idealities cost controllers A, B, C and D, measured (no ROS).
 
 `gear-whine robustness --out DIR` runs the offline rig (block transport, the graph's
 real-time default) with:
@@ -162,7 +162,7 @@ class Run:
     """One run's averaged order levels per signal, and how its FxLMS ended."""
 
     rig: str
-    controller: str  # "baseline", A, B or C
+    controller: str  # "baseline", A, B, C or D
     levels: dict[str, analysis.OrderLevels]
     diverged: bool = False
     convergence: float | None = None  # [s] until its own error stays below -20 dB
@@ -260,7 +260,7 @@ def run_robustness(out: Path, preset: Rig | None = None, workers: int = 1,
 def measure(groups: dict[str, list[Rig]], preset: Rig, params: RigParameters,
             workers: int = 1, log: Callable[[str], None] = print) -> Robustness:
     """Identify each rig's tables (the ideal rig's for those that take its), run the
-    uncontrolled rig and A, B, C on it, and measure them. A rig without a run of its
+    uncontrolled rig and A, B, C, D on it, and measure them. A rig without a run of its
     own without control (the phase sweep) is compared with the ideal rig's."""
     start = time.perf_counter()
     rigs = {r.name: r for group in groups.values() for r in group}

@@ -36,7 +36,9 @@ from gear_whine_ros.studies import analysis
 DURATION = 2.5  # [s] per run
 CONTROL_START = 0.5  # [s]
 WINDOW = (2.0, 2.5)  # [s] the analysis window (1.5 s after switching on)
-CONTROLLER_CHOICES = ("A", "B", "C")  # control.fxlms.CONTROLLERS' keys
+# The paper's controllers (contract.error_signals.PAPER_CONTROLLERS): the map of the
+# study's operating points; D is studied on its own (studies/virtual_sensing.py).
+CONTROLLER_CHOICES = ("A", "B", "C")
 BASELINE = "none"
 RESULT = "result.json"
 

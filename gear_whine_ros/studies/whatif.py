@@ -36,6 +36,7 @@ from gear_whine_ros.contract.topics import (
     PINION_BEARING_IMU,
     TORQUE_RIPPLE,
 )
+from gear_whine_ros.control.error_source import ErrorSource
 from gear_whine_ros.control.fxlms import S_DIVERGED, S_ENABLED, FxlmsConfig, FxlmsController
 from gear_whine_ros.control.observer import observe, observe_block
 from gear_whine_ros.control.secondary_path import SecondaryPath
@@ -45,8 +46,8 @@ from gear_whine_ros.rig.transport import Transport
 from gear_whine_ros.studies import analysis, recorded_settings
 
 # Where each error signal is recorded: (topic, field (velocity: the gear's column), unit).
-# A virtual one (D) is paired
-# by the first of its inputs' topic and estimated from both (read_recording).
+# The virtual one (D) is paired by its first input's topic and estimated from both
+# bearings' (read_recording).
 ERROR_FIELDS = {name: (s.topic.name if s.topic else GEAR_BEARING_IMU.name,
                        s.field or "linear_acceleration.y", s.unit)
                 for name, s in SIGNALS.items()}
@@ -166,9 +167,6 @@ def _mesh_force_estimate(data: dict, bag: str | Path, stamps: np.ndarray,
                          gear: np.ndarray) -> np.ndarray:
     """D's error over the paired ticks: the estimate from both bearings' LOA acceleration,
     with the bearing model the bag records (/rig/config; else the rig's defaults)."""
-    from gear_whine_ros.control.error_source import ErrorSource
-    from gear_whine_ros.physics.parameters import RigParameters
-
     pinion = data.get(PINION_BEARING_IMU.name)
     if pinion is None or len(pinion["time_ns"]) == 0:
         raise InputFileError(f"bag {bag}: missing topic {PINION_BEARING_IMU.name} (needed "
@@ -177,8 +175,9 @@ def _mesh_force_estimate(data: dict, bag: str | Path, stamps: np.ndarray,
     if np.any(at >= len(pinion["stamp_ns"])) or np.any(pinion["stamp_ns"][
             np.minimum(at, len(pinion["stamp_ns"]) - 1)] != stamps):
         raise InputFileError(f"bag {bag}: {PINION_BEARING_IMU.name} misses some of the ticks")
-    rig = recorded_settings.rig_of(data, bag) or RigParameters()
-    estimator = ErrorSource("mesh_force_estimate", rig).estimator
+    rate = 1e9 / float(np.median(np.diff(stamps)))
+    estimator = ErrorSource("mesh_force_estimate",
+                            recorded_settings.bearing_model(data, bag, rate)).estimator
     assert estimator is not None
     return estimator.series(np.asarray(gear, float),
                             np.asarray(pinion["linear_acceleration.y"][at], float))

@@ -227,8 +227,8 @@ def test_simulate_with_controller_b(tmp_path: Path) -> None:
     result = gear_whine("simulate", "--duration", "0.6", "--controller", "B", "--quiet",
                         cwd=tmp_path)
     assert result.returncode == 0, result.stderr
-    assert "FxLMS                   gear_bearing_loa, orders 1 2 3, step 20 1/s, on at 0.5 s" \
-        in result.stdout
+    assert ("FxLMS                   gear_bearing_loa, orders 1 2 3, step 20 1/s (bound 100), "
+            "on at 0.5 s") in result.stdout  # the bound: f_mesh / 2 for an acceleration
 
 
 def test_secondary_path_not_covering_the_orders(tmp_path: Path) -> None:

@@ -11,6 +11,7 @@ from gear_whine_ros.contract import run_config
 from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.core.errors import InputFileError
 from gear_whine_ros.physics.parameters import RigParameters
+from gear_whine_ros.rig.transport import Transport
 
 FXLMS = run_config.FXLMS_CONFIG.name
 RIG = run_config.RIG_CONFIG.name
@@ -18,7 +19,7 @@ RIG = run_config.RIG_CONFIG.name
 
 def _fxlms() -> dict:
     return run_config.fxlms_settings(FxlmsConfig(step_size=30.0, harmonics=(1, 3)),
-                                     "table.csv", 20, 0.5, 70, 48)
+                                     "table.csv", Transport(), 0.5, 70, 48)
 
 
 def test_the_settings_come_back_as_written() -> None:
@@ -30,10 +31,12 @@ def test_the_settings_come_back_as_written() -> None:
 
 
 @pytest.mark.parametrize(("change", "message"), [
-    ({"step_size": "20"}, r"'step_size' = '20' is not a finite number \[1/s\]"),
+    ({"step_size": "20"}, r"'step_size' = '20' is not a finite number > 0 \[1/s\]"),
     ({"step_size": float("nan")}, "'step_size' = nan is not a finite number"),
     ({"harmonics": [1, 2.5]}, "'harmonics' = .* is not a list of integers"),
-    ({"block_size": True}, "'block_size' = True is not an integer"),
+    ({"block_size": True}, "'block_size' = True is not an integer > 0"),
+    ({"teeth_gear": 0}, "'teeth_gear' = 0 is not an integer > 0"),
+    ({"leakage": -1.0}, "'leakage' = -1.0 is not a finite number >= 0"),
 ])
 def test_a_wrong_kind_is_named(change: dict, message: str) -> None:
     text = json.dumps(_fxlms() | change)

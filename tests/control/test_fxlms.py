@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from gear_whine_ros.control.fxlms import FxlmsConfig, FxlmsController, step_size_bound
-from gear_whine_ros.control.secondary_path import SecondaryPath
+from gear_whine_ros.control.secondary_path import SecondaryPath, load_secondary_path
 from gear_whine_ros.core.errors import InputFileError, ParameterError
+from gear_whine_ros.core.resources import secondary_path_file
 
 RATE = 10_000.0
 DT = 1.0 / RATE
@@ -247,3 +248,27 @@ def test_a_weight_that_is_not_finite_freezes_zeroes_and_fades() -> None:
     assert ctrl.diverged and y == 0.0
     np.testing.assert_array_equal(ctrl.weights, 0.0)
     assert ctrl.update(0.2, SPEED, 0.5) == 0.0
+
+
+def test_the_phase_speed_is_the_filtered_speed_not_the_wobbling_sample() -> None:
+    """A drive extrapolates the reference's phase over a block with phase_speed: the
+    sampled speed's 1 % wobble at the mesh frequency is filtered out (to 0.1 %), and in a
+    100 Hz/s run-up the filter's lag is put back (within 0.1 % of the true speed)."""
+    path = load_secondary_path(secondary_path_file("gear_bearing_loa", True))
+    teeth, period = 70, 1e-4
+    c = FxlmsController(FxlmsConfig(), path, period, teeth, 200.0, (150.0, 250.0))
+    c.enabled, c.adapting = True, False
+    theta, worst_wobble, worst_ramp = 0.0, 0.0, 0.0
+    for k in range(20_000):
+        t = k * period
+        mesh = 200.0 if k < 10_000 else 200.0 + 100.0 * (t - 1.0)
+        true = 2 * math.pi * mesh / teeth
+        sampled = true * (1 + 0.01 * math.sin(2 * math.pi * mesh * t))
+        theta += sampled * period
+        c.update(theta, sampled, 0.0)
+        error = abs(c.phase_speed(sampled) / true - 1)
+        if 5_000 <= k < 10_000:
+            worst_wobble = max(worst_wobble, error)
+        elif k >= 15_000:
+            worst_ramp = max(worst_ramp, error)
+    assert worst_wobble < 1e-3 and worst_ramp < 1e-3, (worst_wobble, worst_ramp)

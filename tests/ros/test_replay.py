@@ -94,6 +94,14 @@ def test_plan_follows_ros2_bag_play_options(rig_bag: Path) -> None:
     assert p.clock_ns(0.01) == p.first_time_ns + 20_000_000  # 10 ms wall = 20 ms of bag
 
 
+def test_the_runs_settings_are_replayed_only_when_named(rig_bag: Path) -> None:
+    """The replaying graph's nodes publish their own latched settings (replay_plan)."""
+    bag = read_bag(rig_bag)
+    assert "/rig/config" in bag.topics
+    assert "/rig/config" not in plan(bag, ReplayOptions()).topics
+    assert "/rig/config" in plan(bag, ReplayOptions(topics=("/rig/config",))).topics
+
+
 @pytest.mark.parametrize("bad", [dict(rate=0.0), dict(rate=float("nan")),
                                  dict(start_offset=-1.0), dict(clock_rate=1e6),
                                  dict(remap=("no-rule",))])

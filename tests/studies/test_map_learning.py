@@ -93,4 +93,4 @@ def test_a_map_that_does_not_fit_is_refused_in_one_line(learned, tmp_path: Path,
                      "constant:150"])
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1
-    assert "covers mesh 190.1-209.7 Hz, the run reaches 150-150 Hz" in err
+    assert "covers mesh 190.0-210.0 Hz, the run reaches 150-150 Hz" in err

@@ -66,12 +66,12 @@ def test_the_twin_comparison_gives_the_attenuation_per_order_and_band() -> None:
                                             order_tracking.order_track(shifted), "y_g_ddot")
 
 
-def test_the_tracking_bound_is_the_moving_phasor_over_the_time_constant() -> None:
+def test_the_tracking_estimate_is_the_moving_phasor_over_the_time_constant() -> None:
     """The synthetic orders grow as the mesh frequency, 50 Hz/s: |dD/dt| / |D| is
     50 / f_mesh, so at 200 Hz a 0.1 s loop can reach -20 log10(0.1 * 0.25) = 32.0 dB."""
     track = order_tracking.order_track(_sweep())
     at = np.argmin(np.abs(track.mesh_frequency - 200.0))
-    bound = order_tracking.tracking_bound(track, "y_g_ddot", 0.1, track.time[at : at + 1])
+    bound = order_tracking.tracking_estimate(track, "y_g_ddot", 0.1, track.time[at : at + 1])
     # Order 3 to 0.1 dB; orders 1-2 carry the leakage of the stronger orders (2 %, turning
     # from block to block), which moves their phasors too: within 1.5 dB.
     np.testing.assert_allclose(bound[0], 32.04, atol=1.5)
@@ -110,7 +110,7 @@ def test_analyze_tracks_the_orders_of_a_run_up_against_its_twin(
                      str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "order tracking: mesh 110" in out and "whole sweep" in out
-    assert "tracking bound at tau 0.1 s" in out
+    assert "tracking estimate at tau 0.1 s" in out
     for name in ("order_cuts", "campbell", "campbell_baseline", "attenuation_vs_speed"):
         assert (tmp_path / f"{name}.png").stat().st_size > 20_000, name
 
