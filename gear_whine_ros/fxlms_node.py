@@ -1,7 +1,9 @@
 """fxlms_node: the FxLMS torque-ripple controller as a ROS 2 node (thin, on control.fxlms).
 
 Blocks transport (transport.py): for every /rig/sensor_block it runs the FxLMS update
-on each sample (its encoder angle and speed, its error signal) and answers with its
+on each sample (its encoder angle and speed, its error signal: a column of the block, or
+for controller D the mesh-force estimate from the bearings' columns, control.error_source)
+and answers with its
 weights as harmonic coefficients, in force from the block's last sample on (the motor
 synthesises the ripple from them). Samples transport: for every tick it pairs the
 encoder message with the error-signal message of the same stamp, runs one update and
@@ -28,6 +30,9 @@ path table (control/observer.py, the same prediction as `gear-whine whatif`). It
 publishes /drive/torque_ripple and /fxlms/weights; with a replayed controlled bag the
 recorded ripple's effect stays in d (whatif subtracts it offline), and the replay must
 not publish the recorded /drive/torque_ripple beside this node's.
+
+Its settings go out once at start on /fxlms/config (latched; contract.run_config), with
+the weight map (`weight_map`) it adds to its adapted weights if it has one.
 
 A managed node (rclpy.lifecycle): a CAN drive follows its states (configure opens the
 bus and checks the drive, activate enables it and fades the ripple in, deactivate fades

@@ -126,8 +126,9 @@ class RecorderNode(Node):
             return {spec: qos(spec) for spec in specs}
 
         self.taps = Taps(self, "recorder_node_taps", tapped((RECORD_BLOCK, RIG_TIMING)))
-        # The settings too: a late-joining reader of a writer on its own participant (a
-        # composed rig) was not sent the latched message (Fast DDS, measured).
+        # The settings too: a reader on the writer's own participant (the plant in a
+        # composed rig) that matched after the one latched message was not sent it
+        # (Fast DDS, measured); from another participant it is.
         self.weight_taps = Taps(self, "recorder_node_weights",
                                 tapped((RIPPLE_COEFFICIENTS, FXLMS_COEFFICIENTS, RIG_CONFIG,
                                         FXLMS_CONFIG)),

@@ -148,8 +148,8 @@ def _parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser("reproduce", help="the paper's study: identify, baseline, A, B, C "
                          "(and D)", description="Identify the secondary paths, run baseline, "
-                         "the paper's controllers A, B, C and D (a virtual sensor of the "
-                         "mesh force), write DIR/report.md and figures.")
+                         "the paper's controllers A, B, C and, beyond it, D (a virtual sensor "
+                         "of the mesh force), write DIR/report.md and figures.")
     rep.add_argument("--out", metavar="DIR", required=True, help="new or empty directory")
     rep.add_argument("--config", metavar="FILE")
 

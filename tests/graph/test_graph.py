@@ -47,8 +47,9 @@ def test_node_order_puts_the_plant_last_and_the_fxlms_only_with_a_controller() -
     assert [n.name for n in nodes("none")] == ["recorder_node", "pid_node", "plant_node"]
     assert [n.name for n in nodes("B")] == ["recorder_node", "pid_node", "fxlms_node",
                                            "plant_node"]
-    with pytest.raises(ParameterError, match="controller 'D'"):
-        nodes("D")
+    assert [n.name for n in nodes("D")] == [n.name for n in nodes("B")]
+    with pytest.raises(ParameterError, match="controller 'E'"):
+        nodes("E")
 
 
 def test_a_container_holds_the_plant_and_its_controllers_and_lockstep_samples_compose(
