@@ -20,9 +20,10 @@ their full names in the bag.
 
 The recorder tells the plant how far it got (/recorder/progress: the latest tick it
 holds), so in lock-step the plant never outruns it by more than the topics' history.
-With `fxlms` (an FxLMS sends weights) it announces /recorder/progress only once it has
-matched the publisher of those weights: the plant waits for that publisher before it
-starts, and discovery between two processes can take seconds, longer than a short run.
+It announces /recorder/progress only once it holds the plant's latched settings
+(/rig/config) and, with `fxlms` (an FxLMS sends weights), has matched the publisher of
+those weights: the plant waits for that publisher before it starts, and discovery
+between two processes can take seconds, longer than a short run.
 Ticks are written HOLD of simulated time behind the newest and HOLD_WALL after they
 came (weights from another node may come later than the ticks they follow), all of
 them once nothing has come for QUIET. On SIGINT/SIGTERM it takes what is still
@@ -261,11 +262,13 @@ class RecorderNode(Node):
                                  a.lost_weights, sum(self.malformed.values()))]
 
     def announced(self) -> bool:
-        """Whether /recorder/progress is out (with `fxlms`: once the weights' publisher,
-        either coefficient topic's, is matched)."""
-        if self.progress_pub is None and (not self.fxlms or any(
-                self.weight_taps.subscriptions[name].get_publisher_count()
-                for name in COEFFICIENTS)):
+        """Whether /recorder/progress is out: once the plant's settings (/rig/config) are
+        in, and with `fxlms` once the weights' publisher, either coefficient topic's, is
+        matched. A lock-step plant starts on it, so a run too short for the discovery of
+        the plant's latched settings still records them."""
+        if self.progress_pub is None and RIG_CONFIG.name in self.configs and (
+                not self.fxlms or any(self.weight_taps.subscriptions[name].get_publisher_count()
+                                      for name in COEFFICIENTS)):
             self.progress_pub = self.create_publisher(Int64, RECORDER_PROGRESS.relative,
                                                       qos(RECORDER_PROGRESS))
         return self.progress_pub is not None

@@ -1,6 +1,7 @@
 """recorder_node announces /recorder/progress (the plant starts once it sees it) only
-when it can record the weights: with `fxlms` once it has matched their publisher, so a
-short run never ends before the recorder and the FxLMS discovered each other.
+when it holds the plant's latched settings (/rig/config) and can record the weights:
+with `fxlms` once it has matched their publisher, so a short run never ends before the
+recorder and the plant and the FxLMS discovered each other.
 
 The recorder runs as a process of its own on the test's own ROS domain; the test stops
 only that process, by its PID.
@@ -15,9 +16,12 @@ import time
 from pathlib import Path
 
 import pytest
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
+from gear_whine_ros.contract import run_config
+from gear_whine_ros.contract.run_config import RIG_CONFIG
 from gear_whine_ros.contract.topics import FXLMS_COEFFICIENTS, RECORD_BLOCK, RECORDER_PROGRESS
+from gear_whine_ros.physics.parameters import RigParameters
 from gear_whine_ros.ros.runtime import qos
 from tests.ros.processes import stop
 from tests.ros.ros_domain import ros_domain
@@ -57,11 +61,20 @@ def test_progress_is_announced_once_the_weights_can_be_recorded(tmp_path: Path,
         try:
             assert _wait(lambda: node.count_subscribers(RECORD_BLOCK.name) > 0), \
                 "the recorder never subscribed"
-            if fxlms:
+
+            def silent() -> None:
                 silent_until = time.monotonic() + WITHOUT
                 while time.monotonic() < silent_until:
                     assert node.count_publishers(RECORDER_PROGRESS.name) == 0
                     time.sleep(0.05)
+
+            silent()  # no plant's settings yet
+            # The plant's settings, latched, published before the recorder could match.
+            config = node.create_publisher(String, RIG_CONFIG.name, qos(RIG_CONFIG))
+            config.publish(String(data=run_config.encode(
+                RIG_CONFIG.name, run_config.rig_settings(RigParameters()))))
+            if fxlms:
+                silent()
                 # The FxLMS's report of its weights appears.
                 node.create_publisher(Float64MultiArray, FXLMS_COEFFICIENTS.name,
                                       qos(FXLMS_COEFFICIENTS))
