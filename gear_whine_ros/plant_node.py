@@ -1,4 +1,4 @@
-"""plant_node: the 8-DOF rig as a ROS 2 node (thin, on physics.plant).
+"""plant_node: the 8-DOF rig as a ROS 2 node, on physics.plant (its tick loops live here too).
 
 Transport (transport.py; parameters `transport`, `block_size`, shared by the graph):
 

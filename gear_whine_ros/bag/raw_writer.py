@@ -1,12 +1,12 @@
 """Writing serialized messages of any topics as they come, in the rig bags' format.
 
-Each message is appended as its CDR bytes (no deserialising: platform notes); records
-are buffered and handed to the MCAP storage in blocks, the way the offline runner's
-`RigBagWriter` does, so the per-message cost is one struct pack. The bag is the same
-format as the offline runner's: rosbag2 directory, zstd-chunked MCAP, `metadata.yaml`,
-the topics' connections and QoS profiles. The recorder node writes the rig's ticks with
-`RigBagWriter` (from its record blocks); this writer takes topics message by message,
-e.g. a bag cut from another one or of another layout.
+Each message is appended as its CDR bytes (no deserialising, which would cost more than
+the write); records are buffered and handed to the MCAP storage in blocks, the way the
+offline runner's `RigBagWriter` does, so the per-message cost is one struct pack. The
+bag is the same format as the offline runner's: rosbag2 directory, zstd-chunked MCAP,
+`metadata.yaml`, the topics' connections and QoS profiles. The recorder node writes the
+rig's ticks with `RigBagWriter` (from its record blocks); this writer takes topics
+message by message, e.g. a bag cut from another one or of another layout.
 """
 
 from __future__ import annotations

@@ -28,7 +28,6 @@ from pathlib import Path
 import numpy as np
 from scipy import signal
 
-from gear_whine_ros.contract.error_signals import CONTROLLERS
 from gear_whine_ros.control.error_source import ErrorSource
 from gear_whine_ros.control.fxlms import FxlmsConfig
 from gear_whine_ros.control.pid import PidGains
@@ -146,15 +145,6 @@ def sine_dwell(params: RigParameters, error_signal: str, harmonic: int,
     # samples: y(k) = A cos(h phi_k) is applied over the next period, like the FxLMS
     # output; blocks: the ripple is A cos(h phi) itself at every instant.
     return complex(2.0 / n * np.sum(diff * np.exp(-1j * harmonic * phase)) / amplitude)
-
-
-def error_signal_of(controller: str) -> str:
-    """The error signal of controller A, B, C or D (contract.error_signals.CONTROLLERS)."""
-    try:
-        return CONTROLLERS[controller]
-    except KeyError:
-        raise ValueError(f"controller {controller!r} is not one of "
-                         f"{', '.join(CONTROLLERS)}") from None
 
 
 # Parameters recorded in a table's header: a run at another operating point should

@@ -1,10 +1,12 @@
 """ROS 2 messages of the rig topics, built from and read into plain numbers.
 
-The nodes are thin: they call the ROS-free core with numbers and convert with this
-module. The messages are field for field those of the offline runner's bags (the
-tests decode both serializations and compare every field; only CDR padding bytes,
-which rclpy leaves uninitialised, may differ), so a bag recorded from the node graph
-and one from `gear-whine simulate` hold the same messages.
+The nodes send the per-tick topics as patched byte templates (ros/wire.py); this module
+holds the message classes of the rig's types and builds and reads the rest (labelled
+arrays, stamps, a tick's messages for the tests and tools). Its messages are field for
+field those of the offline runner's bags (the tests decode both serializations and
+compare every field; only CDR padding bytes, which rclpy leaves uninitialised, may
+differ), so a bag recorded from the node graph and one from `gear-whine simulate` hold
+the same messages.
 
 Reading is defensive: a command with a NaN/inf torque or a malformed layout is refused
 (None) so the caller can keep its last good value and warn, never propagate it.

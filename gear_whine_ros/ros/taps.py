@@ -2,7 +2,7 @@
 
 They live on a second node that no executor spins; the loop calls `take` for what has
 arrived. Delivered one callback each, a message costs ~35 us of executor overhead here
-(platform notes), more than the recorder's whole work on it.
+(measured on a 2-core VM), more than the recorder's whole work on it.
 """
 
 from __future__ import annotations

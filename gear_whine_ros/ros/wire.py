@@ -1,7 +1,7 @@
 """The plant's per-tick messages as serialized CDR bytes, patched into fixed templates.
 
 Building seven message objects per tick and letting rclpy serialize them costs more
-than the tick's physics (platform notes: 240-305 us per tick with message objects,
+than the tick's physics (measured on a 2-core VM: 240-305 us per tick with message objects,
 150-175 us with patched byte templates). The templates are the bag writer's
 (`bag.cdr_template.topic_template`): the same bytes as the offline runner's bags, with no
 uninitialised padding, so a lock-step run gives byte-identical messages every time.
