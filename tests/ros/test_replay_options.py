@@ -6,7 +6,7 @@ from __future__ import annotations
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
 from gear_whine_ros.cli.main import _parser
-from gear_whine_ros.replay_node import MAX_DEPTH, recorded_qos
+from gear_whine_ros.replay_node import recorded_qos
 
 
 def test_clock_is_off_by_default_40_hz_when_named_and_as_given_otherwise() -> None:
@@ -17,9 +17,10 @@ def test_clock_is_off_by_default_40_hz_when_named_and_as_given_otherwise() -> No
 
 
 def test_a_recorded_depth_beyond_the_cap_is_capped() -> None:
+    """The cap the docs give: 10 000 messages (docs/recordings.md), whatever the bag."""
     qos = recorded_qos([{"reliability": "reliable", "durability": "volatile",
                          "history": "keep_last", "depth": 10**9}])
-    assert qos.depth == MAX_DEPTH
+    assert qos.depth == 10_000
 
 
 def test_reliable_and_latched_only_if_every_publisher_was() -> None:
