@@ -160,6 +160,19 @@ def step_size_bound(mesh_frequency: float, path: SecondaryPath | None = None,
 
 
 @kernel_jit
+def _bracket(x: np.ndarray, f: float) -> tuple[int, float]:
+    """For x[0] < f < x[-1] (increasing x): the index below f and the fraction to the next."""
+    lo, hi = 0, x.shape[0] - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if x[mid] <= f:
+            lo = mid
+        else:
+            hi = mid
+    return lo, (f - x[lo]) / (x[hi] - x[lo])
+
+
+@kernel_jit
 def _interp(f: float, tf: np.ndarray, tre: np.ndarray, tim: np.ndarray) -> tuple[float, float]:
     """Linear interpolation of the table at f (held at the ends)."""
     n = tf.shape[0]
@@ -167,15 +180,8 @@ def _interp(f: float, tf: np.ndarray, tre: np.ndarray, tim: np.ndarray) -> tuple
         return tre[0], tim[0]
     if f >= tf[n - 1]:
         return tre[n - 1], tim[n - 1]
-    lo, hi = 0, n - 1
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if tf[mid] <= f:
-            lo = mid
-        else:
-            hi = mid
-    u = (f - tf[lo]) / (tf[hi] - tf[lo])
-    return tre[lo] + u * (tre[hi] - tre[lo]), tim[lo] + u * (tim[hi] - tim[lo])
+    lo, u = _bracket(tf, f)
+    return tre[lo] + u * (tre[lo + 1] - tre[lo]), tim[lo] + u * (tim[lo + 1] - tim[lo])
 
 
 @kernel_jit
@@ -187,20 +193,20 @@ def _map_place(mf: np.ndarray, f: float) -> tuple[int, float]:
         return 0, 0.0
     if f >= mf[n - 1]:
         return n - 2, 1.0
-    lo, hi = 0, n - 1
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if mf[mid] <= f:
-            lo = mid
-        else:
-            hi = mid
-    return lo, (f - mf[lo]) / (mf[hi] - mf[lo])
+    return _bracket(mf, f)
 
 
 @kernel_jit
 def _map_weight(mw: np.ndarray, lo: int, u: float, i: int) -> float:
     """Weight i of the map between row lo and the next, at the fraction u."""
     return mw[lo, i] + u * (mw[lo + 1, i] - mw[lo, i])
+
+
+@kernel_jit
+def lead_speed(c: np.ndarray, s: np.ndarray) -> float:
+    """The filtered speed [rad/s] with the filter's lag put back (map_frequency)."""
+    a = c[C_SPEED_LP]
+    return s[S_SPEED] + c[C_DT] * (1.0 - a) / a * s[S_ACCEL]
 
 
 @kernel_jit
@@ -211,9 +217,7 @@ def map_frequency(c: np.ndarray, s: np.ndarray) -> float:
     lags a run-up by its time constant, (1 - a) T / a for the filter's a: at 100 Hz/s of
     mesh that is 3 Hz, where a map entry's phase can turn by a radian. The filtered speed's
     own rate (low-passed once more) times that lag puts it back."""
-    a = c[C_SPEED_LP]
-    lag = c[C_DT] * (1.0 - a) / a
-    return abs(c[C_TEETH] * (s[S_SPEED] + lag * s[S_ACCEL]) / (2.0 * math.pi))
+    return abs(c[C_TEETH] * lead_speed(c, s) / (2.0 * math.pi))
 
 
 @kernel_jit
@@ -459,11 +463,9 @@ class FxlmsController:
         its lag put back (map_frequency's), not the sample, whose torsional wobble at the
         mesh orders would make each block's phase error a sawtooth at the block rate, and
         the ripple lines at the orders +- the block rate. `sampled` until it is known."""
-        s, c = self.status, self.coefficients
-        if s[S_SPEED] == 0.0:
+        if self.status[S_SPEED] == 0.0:
             return float(sampled)
-        a = c[C_SPEED_LP]
-        return float(s[S_SPEED] + c[C_DT] * (1.0 - a) / a * s[S_ACCEL])
+        return float(lead_speed(self.coefficients, self.status))
 
     def applied_weights(self) -> np.ndarray:
         """The weights the ripple is made of now: the adapted ones plus the map's."""
